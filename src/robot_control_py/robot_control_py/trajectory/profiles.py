@@ -1053,7 +1053,8 @@ class FigureEight(TaskSegment):
         self.period = check_duration(period, 'figure eight period')
         self.cycles = int(cycles)
         if self.cycles < 1 or self.cycles != cycles:
-            raise TrajectoryError(f'figure eight: cycles must be a whole number >= 1, got {cycles}')
+            raise TrajectoryError(
+                f'figure eight: cycles must be a whole number >= 1, got {cycles}')
         self.ramp = 0.5 * self.period if ramp is None else check_duration(ramp, 'figure ramp')
         if self.ramp > self.cycles * self.period:
             raise TrajectoryError(
