@@ -300,8 +300,7 @@ class Pid:
         self._raw = raw
         if self._n is None and n is not None:
             self._n = n
-        if self._n is not None:
-            self._bind(self._n)
+        self._bind(self._n)
 
     def set_limits(self, u_min=None, u_max=None, i_min=None, i_max=None):
         """Set the output saturation and the integrator clamp (None = no limit).
@@ -324,7 +323,7 @@ class Pid:
         self._raw.update(lim)
         if self._n is None and n is not None:
             self._n = n
-        if self._n is not None and 'kp' in self._raw:
+        if 'kp' in self._raw:
             self._bind(self._n)
 
     def _check_tracking(self, raw):
@@ -346,9 +345,11 @@ class Pid:
         raw['tt_eff'] = tt
 
     def _bind(self, n):
-        """Broadcast the parameters to ``(n,)`` and allocate the state."""
+        """Broadcast the parameters to ``(n,)`` and allocate the state (n None: 0-d only)."""
+        shape = () if n is None else (n,)
+
         def vec(key):
-            return np.broadcast_to(self._raw[key], (n,)).astype(float)
+            return np.broadcast_to(self._raw[key], shape).astype(float)
         self._n = n
         self.kp, self.ki, self.kd = vec('kp'), vec('ki'), vec('kd')
         self.u_min, self.u_max = vec('u_min'), vec('u_max')
@@ -358,11 +359,13 @@ class Pid:
         self._limit_u = bool(np.isfinite(self.u_min).any() or np.isfinite(self.u_max).any())
         self._limit_i = bool(np.isfinite(self.i_min).any() or np.isfinite(self.i_max).any())
         if self.antiwindup == 'back_calculation':
-            tt = np.broadcast_to(self._raw['tt_eff'], (n,))
+            tt = np.broadcast_to(self._raw['tt_eff'], shape)
             # tracking gain 1/T_t, zero where there is no integral action (as control_toolbox)
             self.tracking_gain = np.where(self.ki > 0, 1.0 / np.where(tt > 0, tt, 1.0), 0.0)
         else:
-            self.tracking_gain = np.zeros(n)
+            self.tracking_gain = np.zeros(shape)
+        if n is None:
+            return
         if self.i_term is None or self.i_term.shape != (n,):
             self.i_term = np.zeros(n)
             self.command = np.zeros(n)
