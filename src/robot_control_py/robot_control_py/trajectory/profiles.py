@@ -76,17 +76,18 @@ def so3_log(R):
         Rotation vector ``w`` with ``so3_exp(w) == R``, rad.
     """
     R = np.asarray(R, dtype=float)
-    cos = min(1.0, max(-1.0, 0.5 * (np.trace(R) - 1.0)))
-    theta = math.acos(cos)
-    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin * axis
+    cos = 0.5 * (np.trace(R) - 1.0)
+    theta = math.atan2(float(np.linalg.norm(v)), cos)      # accurate at 0 and near pi
     if theta < 1e-6:
         return v * (1.0 + theta ** 2 / 6.0)
-    if theta < math.pi - 1e-4:
+    if theta < math.pi - 1e-3:
         return theta / math.sin(theta) * v
-    # Near pi: axis from the symmetric part, sign from the skew part.
-    B = 0.5 * (R + np.eye(3))
-    k = int(np.argmax(np.diag(B)))
-    axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
+    # Near pi: sym(R) = cos I + (1 - cos) a a^T gives the axis; the sign comes from v.
+    c = math.cos(theta)
+    aa = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)
+    k = int(np.argmax(np.diag(aa)))
+    axis = aa[:, k] / math.sqrt(max(aa[k, k], 1e-300))
     axis /= np.linalg.norm(axis)
     if np.dot(axis, v) < 0.0:
         axis = -axis
