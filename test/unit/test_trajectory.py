@@ -72,7 +72,7 @@ def test_cubic_boundary_conditions_rest_to_rest_and_with_velocities():
     q, dq, _ = seg.sample(3.0)
     np.testing.assert_allclose(q, q1, atol=1e-12)
     np.testing.assert_allclose(dq, 0.0, atol=1e-12)
-    # The cubic time scaling of MR eq. 9.11: acceleration 6 d / T^2 at the start.
+    # The cubic time scaling of MR 9.2.2.1: acceleration 6 d / T^2 at the start.
     np.testing.assert_allclose(seg.sample(1.0)[2], 6.0 * (q1 - q0) / 4.0, atol=1e-12)
     v0, v1 = np.array([0.5, -1.0, 0.0]), np.array([-0.2, 0.3, 1.0])
     seg = Cubic(q0, q1, 1.5, dq0=v0, dq1=v1)

@@ -19,7 +19,7 @@ Joint segments also give ``position_range()``, ``peak_velocity()`` and
 ``peak_acceleration()`` (per joint, analytic) for :mod:`.validation`.
 
 Time scalings ``s(t)`` from 0 to 1 follow Modern Robotics (Lynch and Park),
-chapter 9.2: cubic (eq. 9.11), quintic (minimum jerk), and the trapezoidal
+chapter 9.2: cubic and quintic (minimum jerk) polynomials (9.2.2.1), the trapezoidal
 velocity profile (9.2.2.2). Via-point splines follow chapter 9.3.
 """
 
@@ -42,7 +42,7 @@ def hat(w):
 
 
 def so3_exp(w):
-    """Rotation matrix of a rotation vector (Rodrigues, Modern Robotics eq. 3.51).
+    """Rotation matrix of a rotation vector (Rodrigues, Modern Robotics 3.2.3).
 
     Parameters
     ----------
@@ -132,7 +132,7 @@ class TimeScaling:
 
 
 class CubicScaling(TimeScaling):
-    """Cubic time scaling ``s = 3 x^2 - 2 x^3``, ``x = tau / T`` (Modern Robotics eq. 9.11).
+    """Cubic time scaling ``s = 3 x^2 - 2 x^3``, ``x = tau / T`` (Modern Robotics 9.2.2.1).
 
     Rest to rest; the acceleration jumps at both ends.
 
@@ -453,7 +453,7 @@ class Cubic(Polynomial):
     """Cubic polynomial from ``(q0, dq0)`` to ``(q1, dq1)`` in ``duration``.
 
     With zero boundary velocities this is the cubic time scaling of Modern
-    Robotics eq. 9.11 applied to ``q1 - q0``; the acceleration is not zero at
+    Robotics 9.2.2.1 applied to ``q1 - q0``; the acceleration is not zero at
     the ends.
 
     Parameters
