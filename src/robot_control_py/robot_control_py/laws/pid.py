@@ -237,6 +237,10 @@ class Pid:
 
     Notes
     -----
+    As in control_toolbox the output uses the integral up to the previous sample and the
+    integrator is advanced afterwards; seed 002's pseudocode integrates first. The two differ
+    by one sample of ``ki e dt`` (an O(dt) lag of the integral term).
+
     Differences from control_toolbox: ``dt == 0`` computes the output without integrating
     (control_toolbox returns the previous command); non-finite inputs raise ``ValueError``
     instead of returning NaN; conditional integration tests the side of the saturation,
