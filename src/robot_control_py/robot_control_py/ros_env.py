@@ -1,0 +1,29 @@
+"""Process environment for anything that touches ROS: localhost-only DDS by default."""
+
+import os
+
+from robot_control_py import names
+
+
+def localhost_only(env=None):
+    """Return ``env`` (default: a copy of os.environ) with localhost-only discovery.
+
+    A value the user set for ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept.
+
+    Parameters
+    ----------
+    env : dict, optional
+        Environment to complete; modified in place when given.
+
+    Returns
+    -------
+    dict
+    """
+    env = dict(os.environ) if env is None else env
+    env.setdefault(names.DISCOVERY_ENV, names.DISCOVERY_DEFAULT)
+    return env
+
+
+def apply_localhost_only():
+    """Set localhost-only discovery in this process (before rclpy.init)."""
+    localhost_only(os.environ)

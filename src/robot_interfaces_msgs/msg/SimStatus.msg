@@ -1,0 +1,17 @@
+# Health and timing of the sim, published about once per second and on every change.
+std_msgs/Header header
+string robot
+string command_mode
+string active_controller
+bool paused
+bool lockstep
+bool holding                    # watchdog safe hold (gravity compensation + damping)
+bool diverged                   # stopped after a divergence; call reset
+string message
+float64 sim_time
+float64 target_rate             # Hz
+float64 achieved_rate           # Hz, over the last window
+float64 real_time_factor
+uint64 steps
+uint64 rejected_commands
+uint64 ignored_commands         # well-formed commands from an inactive controller

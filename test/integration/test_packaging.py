@@ -1,0 +1,64 @@
+"""ament layout in the venv prefix, and every executable starts a node that stops on SIGINT."""
+
+import importlib.util
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+import rclpy
+
+from robot_control_py import names
+from robot_control_py.ros_env import localhost_only
+
+from conftest import VENV
+
+EXECUTABLES = [(pkg, exe, node) for pkg, exes in names.EXECUTABLES.items()
+               for exe, node in exes.items()]
+MODULES = {
+    'sim_node': 'robot_sim_py.sim_node',
+    **{c: f'robot_control_py.nodes.{c}' for c in names.CONTROLLERS + (names.TRAJECTORY,)},
+}
+
+
+def _implemented(exe):
+    return importlib.util.find_spec(MODULES[exe]) is not None
+
+
+@pytest.mark.parametrize('pkg', [names.SIM_PACKAGE, names.CONTROL_PACKAGE,
+                                 names.INTERFACES_PACKAGE])
+def test_ament_index_and_package_xml(pkg):
+    share = os.path.join(VENV, 'share')
+    assert os.path.isfile(os.path.join(share, 'ament_index', 'resource_index', 'packages', pkg))
+    assert os.path.isfile(os.path.join(share, pkg, 'package.xml'))
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('pkg,exe,node', EXECUTABLES)
+def test_executable_starts_a_node_and_stops_on_sigint(pkg, exe, node, executor):
+    if not _implemented(exe):
+        pytest.skip(f'{exe} is not implemented yet')
+    path = os.path.join(VENV, 'lib', pkg, exe)
+    assert os.access(path, os.X_OK), f'{path} missing: run scripts/setup.sh'
+    proc = subprocess.Popen([path], env=localhost_only(), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    probe = rclpy.create_node('packaging_probe', context=executor.context)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + 30.0
+        seen = False
+        while time.monotonic() < deadline and proc.poll() is None:
+            executor.spin_once(timeout_sec=0.1)
+            if node in probe.get_node_names():
+                seen = True
+                break
+        assert seen, f'node /{node} never appeared; exit code {proc.poll()}'
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 0, f'{exe} exited {proc.returncode} on SIGINT:\n{out}'
+        assert 'Traceback' not in out, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
