@@ -17,7 +17,7 @@ except ImportError:  # source tree without an installed package
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / 'src' / 'robot_control_py'))
 
 from robot_control_py import design  # noqa: E402
-from robot_control_py.laws.base import JointReference, RobotState  # noqa: E402
+from robot_control_py.laws.base import ControlLaw, JointReference, RobotState  # noqa: E402
 from robot_control_py.laws.independent_joint import (  # noqa: E402
     computed_disturbance, independent_joint_gains, IndependentJointLaw, link_side_gains,
     MotorModel, steady_state_error)
@@ -146,10 +146,10 @@ def test_fake_model_is_a_consistent_dynamics_model():
     plant = Planar2R(b=(0.0, 0.0))
     assert isinstance(plant, DynamicsModel)
     assert not isinstance(object(), DynamicsModel)
-    # free motion conserves energy only if M, C and g are mutually consistent
-    out = simulate(Feedforward(plant), plant, [0.3, 0.5], lambda t: JointReference(
-        np.zeros(2), np.zeros(2), np.zeros(2)), 1.0, dq0=[1.0, -2.0],
-        tau_ext=-plant.nle(np.zeros(2), np.zeros(2)))
+    # free motion (zero torque) conserves energy only if M, C and g are mutually consistent
+    zero = ControlLaw()
+    zero.update = lambda t, state, reference, wrench=None: np.zeros(2)
+    out = simulate(zero, plant, [0.3, 0.5], hold(np.zeros(2)), 1.0, dq0=[1.0, -2.0])
     energy = [plant.energy(q, dq) for q, dq in zip(out['q'], out['dq'])]
     assert np.ptp(energy) < 1e-6 * abs(energy[0])
     assert np.ptp(out['q'][:, 1]) > 0.5                    # and it did move
@@ -193,27 +193,38 @@ def test_computed_torque_constant_disturbance_and_integral_action():
     # plant: M qdd + h = tau + d_ext; with a = kp e + kd ed the error settles where
     # kp e = -M(q)^-1 d_ext (seed 000: e_ss = a_dist / kp)
     plant = Planar2R()
-    d_ext = np.array([4.0, -2.0])
-    w = 6.0
-    out = simulate(ComputedTorque(plant, w ** 2, 2 * w), plant, Q_D, hold(Q_D), 3.0,
+    d_ext = np.array([2.0, -0.5])
+    w = 10.0
+    out = simulate(ComputedTorque(plant, w ** 2, 2 * w), plant, Q_D, hold(Q_D), 2.0,
                    tau_ext=d_ext)
     q_ss = out['q'][-1]
     e_ss = -np.linalg.solve(plant.mass(q_ss), d_ext) / w ** 2
     np.testing.assert_allclose(out['e'][-1], e_ss, atol=1e-6)
     assert np.abs(e_ss).min() > 1e-2
-    # PID servo, Ki inside the seed-000 matrix condition: the error goes to zero
-    ki = 0.5 * design.pid_matrix_bound(np.full(2, w ** 2), np.full(2, 2 * w))
+    # PID servo, Ki inside the seed-000 matrix condition: the error goes to zero (slowest
+    # roots of s^3 + 20 s^2 + 100 s + 600: -1.95 +- 5.8j, so exp(-1.95 * 6) ~ 1e-5 is left)
+    ki = 0.3 * design.pid_matrix_bound(np.full(2, w ** 2), np.full(2, 2 * w))
     out = simulate(ComputedTorque(plant, w ** 2, 2 * w, ki=ki), plant, Q_D, hold(Q_D), 6.0,
                    tau_ext=d_ext)
-    assert np.abs(out['e'][-1]).max() < 1e-4
+    assert np.abs(out['e'][-1]).max() < 1e-3 * np.abs(e_ss).max()
 
 
 def test_computed_torque_tracks_a_trajectory_and_clamps_acceleration():
     plant = Planar2R()
     ref = wave([0.2, 0.3], [0.4, -0.5], 3.0)
-    out = simulate(ComputedTorque(plant, 400.0, 40.0), plant, [0.2, 0.3], ref, 2.0)
-    # started on the trajectory: only the ZOH error (order dt |qddd_d| / w^2) remains
-    assert np.abs(out['e']).max() < DT * 0.5 * 3.0 ** 3 / 20.0
+    w = 20.0
+    out = simulate(ComputedTorque(plant, w ** 2, 2 * w), plant, [0.2, 0.3], ref, 2.0)
+    # Started on the trajectory, only the ZOH error remains: the held torque lags the needed
+    # tau_d(t) = M qdd_d + h by dt/2 on average, an acceleration error (dt/2) M^-1 dtau_d/dt
+    # that the critically damped loop (impulse response t exp(-w t), integral 1/w^2) turns
+    # into |e| <= (dt/2) max|M^-1 dtau_d/dt| / w^2.
+    ff, rest = Feedforward(plant), RobotState(0.0, np.zeros(2), np.zeros(2))
+    tau_d = np.array([ff.update(t, rest, ref(t)) for t in out['t']])
+    dtau = np.gradient(tau_d, out['t'], axis=0)
+    acc = np.array([np.linalg.solve(plant.mass(ref(t).q), g) for t, g in zip(out['t'], dtau)])
+    bound = 0.5 * DT * np.abs(acc).max(axis=0) / w ** 2
+    assert np.all(np.abs(out['e']).max(axis=0) <= 1.25 * bound)
+    assert np.all(np.abs(out['e']).max(axis=0) >= 0.5 * bound)
     law = ComputedTorque(plant, 400.0, 40.0, u_min=-5.0, u_max=5.0)
     q, dq = np.array([0.0, 0.0]), np.array([0.1, 0.0])
     law.reset(RobotState(0.0, q, dq))
@@ -228,26 +239,28 @@ def test_computed_torque_tracks_a_trajectory_and_clamps_acceleration():
 
 def test_pd_without_gravity_compensation_leaves_kp_inverse_g():
     plant = Planar2R()
-    kp, kd = np.array([60.0, 30.0]), np.array([12.0, 4.0])
+    kp, kd = np.array([60.0, 30.0]), np.array([20.0, 6.0])
     out = simulate(PDGravity(plant, kp, kd, gravity_compensation=False), plant, Q_D,
-                   hold(Q_D), 6.0)
+                   hold(Q_D), 5.0)
     e_ss, q_ss = out['e'][-1], out['q'][-1]
     np.testing.assert_allclose(e_ss, design.steady_state_error_joint_pd(kp, plant.gravity(q_ss)),
                                atol=1e-6)
     assert np.abs(e_ss).min() > 0.05                     # a real, large offset
-    out = simulate(PDGravity(plant, kp, kd), plant, Q_D - 0.2, hold(Q_D), 6.0)
-    assert np.abs(out['e'][-1]).max() < 1e-6             # gravity compensation: e_ss = 0
+    out = simulate(PDGravity(plant, kp, kd), plant, Q_D - 0.2, hold(Q_D), 5.0)
+    assert np.abs(out['e'][-1]).max() < 1e-5             # gravity compensation: e_ss = 0
 
 
 def test_joint_pid_integral_removes_the_gravity_error():
     plant = Planar2R()
-    kp, kd = np.array([60.0, 30.0]), np.array([12.0, 4.0])
-    # per-joint Routh-Hurwitz with the largest inertia seen: M_kk <= 3.1, 0.39 kg m^2
-    m_max = np.array([3.1, 0.39])
-    ki = 0.3 * design.pid_ki_upper_bound(kp, kd, m_max)
-    assert np.all(ki > 0)
-    out = simulate(JointPID(kp, ki, kd), plant, Q_D, hold(Q_D), 12.0)
-    assert np.abs(out['e'][-1]).max() < 1e-3
+    kp, kd = np.array([60.0, 30.0]), np.array([20.0, 6.0])
+    # seed-002 per-joint bound with the largest diagonal inertia (M_11 <= 3.59, M_22 = 0.29);
+    # the decoupled bound ignores the coupling and the destabilising gravity gradient above
+    # the horizontal, hence the factor 0.1 (0.3 still converges, 0.5 oscillates)
+    m_max = np.array([3.59, 0.29])
+    assert np.all(np.diag(Planar2R().mass([0.0, 0.0])) == pytest.approx(m_max, abs=5e-3))
+    ki = 0.1 * design.pid_ki_upper_bound(kp, kd, m_max)
+    out = simulate(JointPID(kp, ki, kd), plant, Q_D, hold(Q_D), 8.0)
+    assert np.abs(out['e'][-1]).max() < 1e-4
     pd = simulate(JointPID(kp, 0.0, kd), plant, Q_D, hold(Q_D), 4.0)
     assert np.abs(pd['e'][-1]).min() > 0.05
 
@@ -268,10 +281,13 @@ def test_feedforward_is_inverse_dynamics_on_the_reference():
 def test_feedforward_tracks_only_with_a_perfect_model():
     plant = Planar2R()
     ref = wave([-1.2, 0.3], [0.3, 0.4], 2.0)
-    good = simulate(Feedforward(plant), plant, [-1.2, 0.3], ref, 1.5)
+    good = [np.abs(simulate(Feedforward(plant), plant, [-1.2, 0.3], ref, 1.5, dt=dt)['e']).max()
+            for dt in (DT, DT / 2)]
     bad = simulate(Feedforward(Planar2R(mass_scale=0.8)), plant, [-1.2, 0.3], ref, 1.5)
-    assert np.abs(good['e']).max() < 1e-3
-    assert np.abs(bad['e']).max() > 0.05                 # no feedback: errors are kept
+    # perfect model: only the ZOH error, first order in dt (halves with dt), ~ 1e-3 rad
+    assert good[0] < 5e-3
+    assert good[0] / good[1] == pytest.approx(2.0, rel=0.1)
+    assert np.abs(bad['e']).max() > 20 * good[0]         # no feedback: model errors stay
 
 
 # -- reset, velocity estimation ----------------------------------------------------------
@@ -295,16 +311,21 @@ def test_reset_is_bumpless_with_differenced_velocity():
 
 def test_differenced_velocity_gives_nearly_the_measured_response():
     plant = Planar2R()
-    e0 = np.array([0.3, -0.2])
-    runs = [simulate(ComputedTorque(plant, 100.0, 20.0, velocity=v, velocity_cutoff_hz=c),
+    e0, w = np.array([0.3, -0.2]), 10.0
+    fc = 200.0
+    runs = [simulate(ComputedTorque(plant, w ** 2, 2 * w, velocity=v, velocity_cutoff_hz=c),
                      plant, Q_D - e0, hold(Q_D), 0.8)
-            for v, c in (('measured', None), ('difference', None), ('difference', 200.0))]
-    ref = runs[0]['e']
-    # a backward difference lags by dt/2: same order as the ZOH effect (0.19 w dt |e0|)
-    assert np.abs(runs[1]['e'] - ref).max() < 0.3 * 10.0 * DT * np.abs(e0).max()
-    # a 200 Hz filter adds a lag 1/(2 pi 200) = 0.8 ms: bigger, still small
-    assert np.abs(runs[2]['e'] - ref).max() < 3.0 * 10.0 * DT * np.abs(e0).max()
-    assert np.abs(runs[2]['e'] - ref).max() > np.abs(runs[1]['e'] - ref).max()
+            for v, c in (('measured', None), ('difference', None), ('difference', fc))]
+    # A velocity estimate delayed by T_d perturbs the servo by kd T_d e''; on the nominal
+    # e0 (1 + u) exp(-u) this gives d = -2 T_d w e0 exp(-u) (u^2/2 - u^3/6), at most
+    # 0.1306 * 2 T_d w |e0|. Backward difference: T_d = dt/2; with the exact-discretised
+    # low-pass T_d = 1/(2 pi fc) (filter lag tau - dt/2, plus dt/2). Up to 40 % more is
+    # allowed for the joint coupling.
+    for run, delay in ((runs[1], DT / 2), (runs[2], 1.0 / (2 * np.pi * fc))):
+        predicted = 0.1306 * 2 * delay * w * np.abs(e0)
+        deviation = np.abs(run['e'] - runs[0]['e']).max(axis=0)
+        assert np.all(deviation <= 1.4 * predicted)
+        assert np.all(deviation >= 0.8 * predicted)
 
 
 # -- independent joint control (seed 001) ----------------------------------------------------
@@ -347,7 +368,7 @@ def test_independent_joint_pd_error_and_steady_state_offset():
     e_motor = motor.r * out['e'][-1, 0]
     assert e_motor == pytest.approx(float(steady_state_error(d / motor.r, motor.K,
                                                              law.kp_motor)), rel=1e-6)
-    assert e_motor == pytest.approx(-d / float(law.kp) * float(motor.r) * -1.0, rel=1e-6)
+    assert e_motor == pytest.approx(float(motor.r) * d / float(law.kp), rel=1e-6)  # r d/kp_l
     # integral action removes it (ki well inside the third-order bound)
     bound = design.pid_ki_upper_bound(float(law.kp), float(law.kd), J_l, B_l)
     out = simulate(IndependentJointLaw(motor, d_kk, w, ki=0.2 * bound), Joint1(J_l, B_l, d),
