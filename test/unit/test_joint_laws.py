@@ -298,13 +298,17 @@ def test_reset_is_bumpless_with_differenced_velocity():
     law = PDGravity(plant, kp, kd, velocity='difference')
     q = np.array([1.0, -0.7])                  # far from 0: an unseeded difference spikes
     law.reset(RobotState(10.0, q, np.zeros(2)))
-    tau = law.update(10.0 + DT, RobotState(10.0 + DT, q, np.zeros(2)), JointReference.hold(Q_D))
+    # the filter is seeded with state.q: the first difference is already the true velocity
+    step = np.array([1e-4, -2e-4])
+    for k in (1, 2):
+        qk = q + k * step
+        tau = law.update(10.0 + k * DT, RobotState(10.0 + k * DT, qk, np.zeros(2)),
+                         JointReference.hold(Q_D))
+        np.testing.assert_allclose(tau, kp * (Q_D - qk) - kd * step / DT + plant.gravity(qk))
+    # a new reset at rest gives a pure P + gravity command, without a derivative kick
+    law.reset(RobotState(20.0, q, np.zeros(2)))
+    tau = law.update(20.0 + DT, RobotState(20.0 + DT, q, np.zeros(2)), JointReference.hold(Q_D))
     np.testing.assert_allclose(tau, kp * (Q_D - q) + plant.gravity(q))
-    dq_step = np.array([1e-4, -2e-4])
-    tau = law.update(10.0 + 2 * DT, RobotState(10.0 + 2 * DT, q + dq_step, np.zeros(2)),
-                     JointReference.hold(Q_D))
-    np.testing.assert_allclose(tau, kp * (Q_D - q - dq_step) - kd * dq_step / DT
-                               + plant.gravity(q + dq_step))
     with pytest.raises(ValueError, match='time went backwards'):
         law.update(0.0, RobotState(0.0, q, np.zeros(2)), JointReference.hold(Q_D))
 
