@@ -32,7 +32,12 @@ export PIP_DISABLE_PIP_VERSION_CHECK=1
 h="$(hash_of requirements.txt constraints.txt)"
 if ! fresh wheels "$h"; then
     say "installing pinned wheels (first time: a few minutes, about 1.2 GB)"
-    "$py" -m pip install -q -r "$root/requirements.txt" -c "$root/constraints.txt"
+    # (pip's notes about index locations this machine doesn't have are noise: hidden)
+    if ! "$py" -m pip install -q -r "$root/requirements.txt" -c "$root/constraints.txt" 2>&1 \
+            | { grep -v "^WARNING: Location '" || true; }; then
+        echo "[setup] pip install failed (see above)" >&2
+        exit 1
+    fi
     echo "$h" > "$stamps/wheels"
 fi
 
