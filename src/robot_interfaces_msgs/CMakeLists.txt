@@ -5,6 +5,7 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerState.msg"
@@ -16,7 +17,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PoseGoal.srv"
   "srv/ResetSim.srv"
   "srv/SwitchController.srv"
-  DEPENDENCIES std_msgs geometry_msgs
+  "srv/JointGoal.srv"
+  DEPENDENCIES std_msgs geometry_msgs trajectory_msgs
 )
 
 # The ROS wheels from PyPI export *__rosidl_generator_py targets whose include
