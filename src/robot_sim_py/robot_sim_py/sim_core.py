@@ -43,6 +43,7 @@ What the sim models, and where it comes from:
   sim; the state stays frozen at the last good sample until ``reset``.
 """
 
+import collections
 import math
 
 import mujoco
@@ -62,6 +63,19 @@ _WARNING_CHECK_EVERY = 64
 
 HOME = 'home'
 ZERO = 'zero'
+
+#: The last MuJoCo warning texts (MuJoCo would otherwise write MUJOCO_LOG.TXT in the cwd).
+MUJOCO_WARNINGS = collections.deque(maxlen=8)
+
+
+def _on_mujoco_warning(text):
+    MUJOCO_WARNINGS.append(str(text).strip())
+
+
+def _install_warning_handler():
+    """Route MuJoCo's warnings to ``MUJOCO_WARNINGS`` unless someone else handles them."""
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_on_mujoco_warning)
 
 
 class SimDiverged(RuntimeError):
@@ -171,6 +185,7 @@ class SimCore:
             raise ValueError(f'surface_friction must be >= 0, got {surface_friction}')
         if not math.isfinite(surface_offset):
             raise ValueError(f'surface_offset must be finite, got {surface_offset}')
+        _install_warning_handler()
         self.robot = load_robot(robot)
         self.model = build_mujoco(self.robot, timestep=timestep, surface=surface,
                                   surface_offset=surface_offset,
@@ -290,6 +305,7 @@ class SimCore:
         d.qvel[:] = dq
         self._push = None
         self._apply_bias_mode('effort')
+        MUJOCO_WARNINGS.clear()
         mujoco.mj_forward(m, d)
         self.diverged = False
         self.message = ''
@@ -533,6 +549,9 @@ class SimCore:
 
     def _diverge(self, why):
         self.diverged = True
+        if MUJOCO_WARNINGS:
+            why += f' (MuJoCo: {MUJOCO_WARNINGS[-1]})'
+            MUJOCO_WARNINGS.clear()
         self.message = f'simulation diverged at t = {self._t:.4f} s: {why}; call reset'
         raise SimDiverged(self.message)
 
