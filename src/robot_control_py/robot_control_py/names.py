@@ -49,6 +49,8 @@ SRV_JOINT_GOAL = '/trajectory_generator/joint_goal'
 SRV_POSE_GOAL = '/trajectory_generator/pose_goal'
 SRV_LOAD_SCENARIO = '/trajectory_generator/load_scenario'
 JOINT_GOAL_TOPIC = '/trajectory_generator/joint_goal_topic'
+#: std_msgs/Float64, fraction of the current goal done (1 when idle), about 10 Hz.
+TRAJECTORY_PROGRESS = '/trajectory_generator/progress'
 
 # Command modes.
 EFFORT = 'effort'
