@@ -711,7 +711,10 @@ def read_topics(path):
 
 def first_message(path, topic) -> Optional[object]:
     """Decode the first message of ``topic`` with mcap_ros2 (None if there is none)."""
-    from mcap_ros2.reader import read_ros2_messages
-    for m in read_ros2_messages(path, topics=[topic]):
-        return m.ros_msg
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(path, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, _, _, msg in reader.iter_decoded_messages(topics=[topic]):
+            return msg
     return None

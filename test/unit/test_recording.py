@@ -1,0 +1,151 @@
+"""Recording without rclpy: message definitions, the MCAP writer and the run log."""
+
+import re
+from types import SimpleNamespace as NS
+import warnings
+
+import numpy as np
+import pytest
+from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+
+from robot_control_py import names, recording as rec
+
+with warnings.catch_warnings():     # mcap-ros2-support 0.6 warns about itself on import
+    warnings.simplefilter('ignore', DeprecationWarning)
+    from mcap_ros2.reader import read_ros2_messages
+
+TASK_DEPS = {'std_msgs/Header', 'builtin_interfaces/Time', 'geometry_msgs/Pose',
+             'geometry_msgs/Point', 'geometry_msgs/Quaternion', 'geometry_msgs/Twist',
+             'geometry_msgs/Vector3', 'geometry_msgs/Accel', 'geometry_msgs/Wrench'}
+
+
+def deps(text):
+    return re.findall(r'^MSG: (\S+)$', text, flags=re.MULTILINE)
+
+
+def test_definition_lists_every_dependency_once_after_the_main_type():
+    text = rec.message_definition('robot_interfaces_msgs/msg/TaskReference')
+    found = deps(text)
+    assert sorted(found) == sorted(TASK_DEPS)          # each once, none missing
+    main = text.split('=' * 80)[0]
+    assert 'bool[6] motion_axes' in main and 'MSG:' not in main
+    # relative names inside a package (Pose: "Point position") resolve to that package
+    assert 'geometry_msgs/Point' in found
+
+
+def test_definition_of_nested_arrays_and_constants():
+    text = rec.message_definition('trajectory_msgs/msg/JointTrajectory')
+    assert set(deps(text)) == {'std_msgs/Header', 'builtin_interfaces/Time',
+                               'trajectory_msgs/JointTrajectoryPoint',
+                               'builtin_interfaces/Duration'}
+    assert rec._field_types('uint8 A=1\nstring<=10 s\nfoo/Bar[<=3] x  # c\nBaz[] y 0\n',
+                            'pkg') == ['foo/Bar', 'pkg/Baz']
+
+
+def test_definition_decodes_what_it_encodes():
+    """mcap_ros2's own parser accepts the text and round-trips a ControllerState."""
+    name = 'robot_interfaces_msgs/msg/ControllerState'
+    text = rec.message_definition(name)
+    encode = serialize_dynamic(name, text)[name]
+    decode = generate_dynamic(name, text)[name]
+    msg = {'header': {'stamp': {'sec': 3, 'nanosec': 5}, 'frame_id': 'w'},
+           'controller': 'c', 'error': [0.1, -0.2], 'cycles': 42, 'active': True}
+    out = decode(encode(msg))
+    assert out.header.stamp.sec == 3 and out.error == [0.1, -0.2] and out.cycles == 42
+
+
+def test_unknown_types_are_refused_with_the_reason():
+    with pytest.raises(FileNotFoundError, match='no_such_pkg/msg/Nothing.msg'):
+        rec.message_definition('no_such_pkg/msg/Nothing')
+    with pytest.raises(ValueError, match='pkg/msg/Type'):
+        rec.split_type('JointState')
+
+
+def test_mcap_file_reads_back_with_mcap_ros2(tmp_path):
+    path = str(tmp_path / 'x.mcap')
+    r = rec.McapRecording(path)
+    name = 'sensor_msgs/msg/JointState'
+    encode = serialize_dynamic(name, rec.message_definition(name))[name]
+    r.add_topic('/joint_states', name)
+    assert r.add_topic('/joint_states', name) == r.add_topic('/joint_states', name)
+    for k in range(5):
+        r.write('/joint_states', encode({'header': {'stamp': {'sec': k, 'nanosec': 0}},
+                                         'name': ['a'], 'position': [0.1 * k]}),
+                log_time_ns=1000 + k)
+    r.add_metadata('run', {'scenario': 'joint_step'})
+    r.close()
+    r.write('/joint_states', b'ignored after close')
+    msgs = list(read_ros2_messages(path))
+    assert [m.ros_msg.header.stamp.sec for m in msgs] == [0, 1, 2, 3, 4]
+    assert msgs[3].ros_msg.position == [pytest.approx(0.3)]
+    assert rec.read_topics(path) == {'/joint_states': (name, 5)}
+
+
+def stamp(t):
+    sec = int(t)
+    return NS(stamp=NS(sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id='world')
+
+
+def joint_state(t, q):
+    return NS(header=stamp(t), name=['j1', 'j2'], position=q, velocity=[0.0, 0.0],
+              effort=[1.0, 2.0])
+
+
+def test_run_log_orders_samples_and_pads_bad_rows():
+    log = rec.RunLog()
+    log.on_joint_state(joint_state(0.002, [0.2, 0.0]))
+    log.on_joint_state(joint_state(0.001, [0.1, 0.0]))     # late arrival
+    log.on_joint_state(joint_state(0.003, [0.3]))          # wrong size: kept as NaN
+    d = log.data()
+    np.testing.assert_allclose(d.t, [0.001, 0.002, 0.003])
+    np.testing.assert_allclose(d.q[:2, 0], [0.1, 0.2])
+    assert np.isnan(d.q[2]).all()
+    assert log.sim_time == pytest.approx(0.003) and log.samples == 3
+
+
+def test_run_log_uses_sim_time_for_wall_clock_stamps():
+    log = rec.RunLog()
+    log.on_clock(NS(clock=NS(sec=2, nanosec=500_000_000)))
+    wrench = NS(header=stamp(1.7e9), wrench=NS(force=NS(x=1.0, y=2.0, z=3.0),
+                                               torque=NS(x=0.0, y=0.0, z=0.0)))
+    wrench.header.frame_id = names.FT_FRAME
+    log.on_wrench(wrench)
+    d = log.data()
+    assert d.wrench_t.tolist() == [2.5] and d.wrench[0, :3].tolist() == [1.0, 2.0, 3.0]
+    assert d.wrench_frame == names.FT_FRAME
+
+
+def test_run_log_controller_state_and_active_events():
+    log = rec.RunLog()
+    h = log.handler('/computed_torque_controller/controller_state')
+    msg = NS(header=stamp(1.0), controller='computed_torque_controller', law='ct',
+             active=True, command_mode='effort', axis_names=['j1'], reference=[1.0],
+             feedback=[0.9], error=[0.1], error_rate=[0.0], joint_names=['j1'],
+             command=[5.0], error_rms=0.1, error_max=0.2, saturation_fraction=0.0,
+             loop_rate=999.0, cycles=7, rejected_inputs=0)
+    h(msg)
+    status = NS(sim_time=1.5, real_time_factor=0.8, achieved_rate=800.0,
+                active_controller='computed_torque_controller')
+    log.handler(names.SIM_STATUS)(status)
+    log.handler(names.SIM_STATUS)(status)                   # no change: no new event
+    log.handler(names.ACTIVE_CONTROLLER)(NS(data='joint_pid_controller'))
+    d = log.data()
+    c = d.controllers['computed_torque_controller']
+    assert c['t'].tolist() == [1.0] and c['loop_rate'].tolist() == [999.0]
+    assert c['law'] == 'ct' and c['axis_names'] == ['j1']
+    assert d.active_events == [(1.5, 'computed_torque_controller'),
+                               (1.5, 'joint_pid_controller')]
+    assert log.latest['error']['computed_torque_controller'] == pytest.approx(0.1)
+    assert log.latest['rtf'] == 0.8
+    assert log.handler('/rosout') is None
+
+
+def test_joint_reference_uses_the_first_point():
+    log = rec.RunLog()
+    point = NS(positions=[0.5, 0.6], velocities=[], accelerations=[],
+               time_from_start=NS(sec=0, nanosec=0))
+    log.on_joint_reference(NS(header=stamp(0.25), points=[point]))
+    log.on_joint_reference(NS(header=stamp(0.3), points=[]))      # ignored
+    d = log.data()
+    assert d.ref_t.tolist() == [0.25] and d.ref_q.tolist() == [[0.5, 0.6]]
+    assert d.ref_dq.tolist() == [[0.0, 0.0]]
