@@ -219,7 +219,7 @@ class SimCore:
         self._tool_root = m.body_rootid[self._tool]
         self._ft_site = m.site(names.FT_SITE).id
         self._ee_site = m.site(names.EE_SITE).id
-        self._warn_ids = [int(getattr(mujoco.mjtWarning, w)) for w in _BAD_WARNINGS]
+        self._warn_ids = np.array([int(getattr(mujoco.mjtWarning, w)) for w in _BAD_WARNINGS])
         self._bias_mode = None
         self.set_command_mode(command_mode)
         self.configure_sensor(wrench_noise_std, wrench_bias, wrench_filter_cutoff, seed)
@@ -275,7 +275,7 @@ class SimCore:
         return a
 
     # ------------------------------------------------------------------- state access
-    def reset(self, q=None, dq=None, keep_time=False):
+    def reset(self, q=None, dq=None, keep_time=False, time=None):
         """Put the robot at rest (or moving with ``dq``) at ``q`` and clear every fault.
 
         Parameters
@@ -286,6 +286,8 @@ class SimCore:
             Joint velocities, rad/s; default zero.
         keep_time : bool
             Keep the sim clock running on (the node's /clock must not jump back).
+        time : float, optional
+            Set the sim clock to this time, s (overrides ``keep_time``).
 
         Raises
         ------
@@ -296,10 +298,14 @@ class SimCore:
         dq = np.zeros(self.n) if dq is None else np.asarray(dq, dtype=float).reshape(-1)
         if dq.shape != (self.n,) or not np.all(np.isfinite(dq)):
             raise ValueError(f'velocities must be {self.n} finite numbers')
+        if time is not None and not math.isfinite(time):
+            raise ValueError(f'time must be finite, got {time}')
         m, d = self.model, self.data
         t = d.time
         mujoco.mj_resetData(m, d)
-        if keep_time:
+        if time is not None:
+            d.time = float(time)
+        elif keep_time:
             d.time = t
         d.qpos[:] = q
         d.qvel[:] = dq
@@ -538,7 +544,7 @@ class SimCore:
         return True
 
     def _warnings(self):
-        return [self.data.warning[i].number for i in self._warn_ids]
+        return self.data.warning.number[self._warn_ids].tolist()
 
     def _check_warnings(self):
         counts = self._warnings()
