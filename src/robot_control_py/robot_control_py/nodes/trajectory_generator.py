@@ -46,8 +46,7 @@ import sys
 import numpy as np
 import pinocchio as pin
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -448,8 +447,7 @@ class TrajectoryGenerator(Node):
             if p.name == 'robot':
                 return SetParametersResult(successful=False,
                                            reason='robot is read-only: restart the node')
-            if p.name == 'rate' and not (p.type_ == ParameterType.PARAMETER_DOUBLE
-                                         and math.isfinite(p.value)):
+            if p.name == 'rate' and not math.isfinite(p.value):      # the type is checked
                 return SetParametersResult(successful=False,
                                            reason='rate must be a finite number of Hz')
             if p.name in ('start_from', 'joint_profile', 'pose_profile'):
@@ -556,9 +554,14 @@ class TrajectoryGenerator(Node):
         """Plan and start a JointTrajectory goal; return (accepted, message, duration)."""
         points = [(_seconds(pt.time_from_start), pt.positions, pt.velocities, pt.accelerations)
                   for pt in trajectory.points]
+        profile = profile or self._p['joint_profile']
         try:
-            specs = joint_goal_specs(self.joint_names, trajectory.joint_names, points,
-                                     profile or self._p['joint_profile'],
+            if profile == 'trapezoidal' and (self.joint_limits.acceleration is None or not
+                                             np.all(np.isfinite(self.joint_limits.velocity))):
+                raise TrajectoryError(
+                    f'the trapezoidal profile needs velocity and acceleration limits, which '
+                    f'{self.robot.name} does not have; use cubic, quintic or spline')
+            specs = joint_goal_specs(self.joint_names, trajectory.joint_names, points, profile,
                                      self._p['velocity_scale'], self._p['acceleration_scale'])
             traj = self._start('joint', specs, 'joint goal')
         except TrajectoryError as err:
