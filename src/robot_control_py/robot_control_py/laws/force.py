@@ -1,0 +1,305 @@
+"""Force control and hybrid motion-force control (pure numpy; Modern Robotics 11.5 and 11.6).
+
+Wrenches are ``[f; m]`` (N, N m), world-aligned at the EE point, and are the wrench the end
+effector applies to the environment (MR's ``F_tip``): pressing down on a table is
+``f_z < 0``. The reference's ``wrench`` is the desired ``F_d`` in the same convention and the
+measured wrench passed to ``update`` is ``F_tip`` (``/ft_sensor/wrench`` in world axes). The
+force error is ``F_e = F_d - F_tip``. No law differentiates the measured force (seed 002,
+11.5: force measurements are noisy, their derivative is meaningless).
+
+* ``ForceControl`` (MR 11.5, eq. 11.54 with damping):
+  ``tau = g(q) + J^T (F_d + K_fp F_e + K_fi int F_e dt - K_damp V)``.
+* ``HybridMotionForce`` (MR 11.6, eq. 11.61): natural constraints ``A V = 0`` (k x m),
+  ``P = I - A^T (A Lambda^-1 A^T)^-1 A Lambda^-1`` and
+  ``tau = J^T (P Lambda a + (I - P) F_f - Lambda Jdot dq) + h + b dq + N^T M a_0``, with the
+  motion servo ``a = xdd_d + Kd V_e + Kp X_e (+ Ki int X_e)`` and the force servo
+  ``F_f = S (F_d + K_fp F_e + K_fi int F_e - K_damp V)`` (S: orthogonal projector onto the
+  force directions). The bias ``J^T (-Lambda Jdot dq) + h``
+  is MR's ``J^T eta`` (``eta = Lambda (J M^-1 h - Jdot dq)``) plus the null-space share of
+  ``h`` for a redundant arm, whose self-motion the posture task ``a_0`` holds.
+"""
+
+import math
+
+import numpy as np
+
+from .kinematics import check_wrench, damped_inverse_psd, gain_vector
+from .task_space import pd_gains, TaskLaw
+
+
+def constraint_from_normal(normal, task='pose'):
+    """Natural constraint of a frictionless point contact with a surface of unit normal ``n``.
+
+    The contact point cannot move along the normal: ``A V = n . v = 0`` with
+    ``A = [n^T, 0, 0, 0]`` (pose task) or ``[n^T]`` (position task), world frame. The robot
+    can then push along ``n`` only (MR 11.6, the chalkboard: ``k = 1``).
+
+    Parameters
+    ----------
+    normal : array_like, shape (3,)
+        Surface normal (any non-zero length; normalised here), world frame.
+    task : {'position', 'pose'}
+
+    Returns
+    -------
+    ndarray, shape (1, m)
+    """
+    n = np.asarray(normal, dtype=float).reshape(-1)
+    if n.shape != (3,) or not np.all(np.isfinite(n)) or np.linalg.norm(n) < 1e-9:
+        raise ValueError(f'normal must be a finite non-zero 3-vector, got {normal}')
+    m = 3 if task == 'position' else 6
+    A = np.zeros((1, m))
+    A[0, :3] = n / np.linalg.norm(n)
+    return A
+
+
+def constraint_from_axes(motion_axes, m=6):
+    """Natural constraints ``A`` from a per-axis selection (False = force-controlled axis).
+
+    One row ``e_i^T`` per force-controlled axis: ``A V = 0`` says that those twist
+    components are held at zero by the environment (MR 11.6, eraser example).
+
+    Parameters
+    ----------
+    motion_axes : array_like of bool, shape (6,)
+        ``[x y z rx ry rz]``, True = motion.
+    m : int
+        Task dimension (3 uses the first three entries).
+
+    Returns
+    -------
+    ndarray, shape (k, m)
+    """
+    axes = np.asarray(motion_axes, dtype=bool).reshape(-1)[:m]
+    return np.eye(m)[~axes]
+
+
+def projection_matrix(A, lambda_inv, eps=1e-9):
+    """MR eq. 11.60: ``P = I - A^T (A Lambda^-1 A^T)^-1 A Lambda^-1``, shape (m, m).
+
+    ``P`` projects a task wrench onto the wrenches that move the end effector tangent to the
+    constraints; ``I - P`` onto those that act against them. Properties:
+    ``P^2 = P``, ``P A^T = 0`` (``A^T`` is annihilated) and ``A Lambda^-1 P = 0`` (so
+    ``P Lambda a`` produces no acceleration against the constraint).
+
+    Parameters
+    ----------
+    A : ndarray, shape (k, m)
+        Natural constraints ``A V = 0``; k = 0 gives ``P = I``.
+    lambda_inv : ndarray, shape (m, m)
+        ``J M^-1 J^T``.
+    eps : float
+        Damping threshold of ``(A Lambda^-1 A^T)^-1`` (singular constraint directions).
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+    """
+    m = lambda_inv.shape[0]
+    if A.shape[0] == 0:
+        return np.eye(m)
+    ALi = A @ lambda_inv
+    inv, _ = damped_inverse_psd(ALi @ A.T, eps)
+    return np.eye(m) - A.T @ (inv @ ALi)
+
+
+class _ForceServo(TaskLaw):
+    """The PI force servo with anti-windup, shared by the two force laws."""
+
+    def __init__(self, robot, task='pose', *, k_fp=0.0, k_fi=0.0, k_damp=None,
+                 i_max=math.inf, **options):
+        super().__init__(robot, task, **options)
+        self.k_fp = gain_vector(k_fp, self.m, 'k_fp')
+        self.k_fi = gain_vector(k_fi, self.m, 'k_fi')
+        if k_damp is None:
+            k_damp = [20.0] * 3 + [1.0] * 3
+            k_damp = k_damp[:self.m]
+        self.k_damp = gain_vector(k_damp, self.m, 'k_damp')
+        self.i_max = gain_vector(i_max, self.m, 'i_max', allow_inf=True)
+        self.f_int = np.zeros(self.m)
+        self.force_error = np.zeros(self.m)
+
+    def _reset_integrators(self):
+        self.f_int = np.zeros(self.m)
+
+    def _check_wrench(self, wrench):
+        return check_wrench(wrench, required=True)
+
+    def force_command(self, dt, F_d, F_tip, selector=None):
+        """``F_d + K_fp F_e + K_fi int F_e - K_damp V`` (MR eq. 11.54 with damping), shape (m,).
+
+        ``selector`` (m, m), the orthogonal projector onto the force-controlled directions,
+        restricts the whole command to them (hybrid control: the measured wrench along a
+        motion direction, e.g. friction, and damping there must not reach the force loop);
+        the integral is clamped per axis to ``+-i_max`` (N s).
+        """
+        Fe = F_d - F_tip
+        V = self.dyn.task_twist()
+        if selector is not None:
+            Fe = selector @ Fe
+            F_d = selector @ F_d
+            V = selector @ V
+        self.force_error = Fe
+        if self.k_fi.any():
+            # An axis that became a motion axis drops its integral (selector @ f_int).
+            f_int = self.f_int if selector is None else selector @ self.f_int
+            self.f_int = np.clip(f_int + Fe * dt, -self.i_max, self.i_max)
+        return F_d + self.k_fp * Fe + self.k_fi * self.f_int - self.k_damp * V
+
+
+class ForceControl(_ForceServo):
+    """PI force control with feedforward, gravity compensation and velocity damping.
+
+    MR 11.5 (seed 002): ``tau = g(q) + J^T (F_d + K_fp F_e + K_fi int F_e dt - K_damp V)``,
+    ``F_e = F_d - F_tip``. In static contact the robot obeys ``g + J^T F_tip = tau``, so
+    ``F_tip -> F_d`` with zero steady-state error thanks to the integral (the
+    feedforward alone, ``K_fp = K_fi = 0``, gives ``F_tip = F_d`` with a perfect model).
+    ``K_damp`` (MR's velocity damping) keeps the end effector from accelerating where there
+    is nothing to push against. On a redundant arm an optional null-space posture
+    (``N^T M a_0``, see ``TaskLaw``) damps the self-motion that ``J^T`` cannot reach; set
+    ``posture=False`` for MR's law exactly.
+
+    Against a stiff contact the measured force follows the commanded one within a cycle or
+    two, so one cycle of the loop is ``F_tip[k+1] ~ (1 + K_fp) F_d - K_fp F_tip[k]``: keep
+    ``K_fp < 1`` (MR: the proportional gain is limited by contact stiffness and delay), and
+    let ``K_fi`` remove the error that model errors leave.
+
+    Parameters
+    ----------
+    robot : Robot or TaskDynamics
+    task : {'position', 'pose'}
+        Force only (m = 3) or force and moment (m = 6).
+    k_fp : float or array_like, shape (m,)
+        Proportional force gain (dimensionless).
+    k_fi : float or array_like, shape (m,)
+        Integral force gain, 1/s.
+    k_damp : float or array_like, shape (m,)
+        Velocity damping, N s/m and N m s/rad (default 20 and 1).
+    i_max : float or array_like, shape (m,)
+        Clamp of ``int F_e dt`` (N s, N m s), anti-windup.
+    gravity : {'gravity', 'full'}
+        Bias compensation: ``g(q)`` (MR) or ``h(q, dq) = C dq + g`` (both add ``b dq`` when
+        ``friction``).
+    posture : bool
+        Add the null-space posture torque (redundant arms only).
+    **options
+        See ``TaskLaw``.
+    """
+
+    def __init__(self, robot, task='pose', *, gravity='gravity', posture=True, **options):
+        super().__init__(robot, task, **options)
+        if gravity not in ('gravity', 'full'):
+            raise ValueError(f"gravity must be 'gravity' or 'full', got '{gravity}'")
+        self.gravity = gravity
+        self.use_posture = bool(posture)
+
+    def _compute(self, dt, ref, wrench):
+        d = self.dyn
+        F_d = ref[4][:self.m]
+        F = self.force_command(dt, F_d, wrench[:self.m])
+        tau = d.J.T @ F + (d.g if self.gravity == 'gravity' else d.h)
+        if self.friction:
+            tau = tau + d.friction
+        if self.use_posture:
+            tau = tau + self.posture_torque()
+        return tau
+
+
+class HybridMotionForce(_ForceServo):
+    """Hybrid motion-force control, MR 11.6 eq. 11.61.
+
+    ``tau = J^T (P Lambda a + (I - P) F_f - Lambda Jdot dq) + h + b dq + N^T M a_0``
+
+    * natural constraints ``A V = 0`` (``A``: k x m), from ``constraint`` (a fixed matrix, or
+      a surface normal, see ``constraint_from_normal``) or, by default, from the reference's
+      ``motion_axes`` each cycle (one row ``e_i^T`` per force axis,
+      ``constraint_from_axes``);
+    * ``P = I - A^T (A Lambda^-1 A^T)^-1 A Lambda^-1`` (MR eq. 11.60, exact ``Lambda^-1``);
+    * motion servo (artificial motion constraints): ``a = xdd_d + Kd (V_d - V) + Kp X_e
+      (+ Ki int X_e)``, ``X_e = [p_d - p; log(R_d R^T)]``;
+    * force servo (artificial force constraints): ``F_f = S (F_d + K_fp F_e + K_fi int F_e -
+      K_damp V)``, applied through ``I - P``; ``S = A^T (A A^T)^-1 A`` is the orthogonal
+      projector onto the force directions ``span(A^T)``, so the desired wrench, the force
+      error (friction along a motion direction, say), its integral and the velocity damping
+      only act there. For a constraint along coordinate axes ``(I - P) S = S``.
+
+    With a rigid flat constraint (``A`` constant) and an exact model the contact wrench is
+    ``F_tip = (I - P) F_f`` and the end effector accelerates as ``Lambda^-1 P Lambda a``,
+    the part of ``a`` tangent to the constraint (MR 11.6).
+
+    Parameters
+    ----------
+    robot : Robot or TaskDynamics
+    kp, kd : float or array_like, shape (m,), optional
+        Motion gains, 1/s^2 and 1/s (default from ``natural_frequency``, ``damping_ratio``).
+    ki : float or array_like, shape (m,)
+        Motion integral gain, 1/s^3.
+    k_fp, k_fi, k_damp, i_max
+        Force servo, as ``ForceControl`` (``i_max`` clamps the force integral).
+    constraint : array_like, shape (k, m) or (3,), optional
+        Fixed natural constraints ``A``, or a surface normal (3,). None: from
+        ``reference.motion_axes``.
+    task : {'position', 'pose'}
+    **options
+        See ``TaskLaw`` (posture, ``friction``, ``lambda_eps``).
+
+    Attributes
+    ----------
+    P : ndarray, shape (m, m)
+        Projection of the last cycle.
+    A : ndarray, shape (k, m)
+        Constraint matrix of the last cycle.
+    """
+
+    def __init__(self, robot, kp=None, kd=None, *, ki=0.0, natural_frequency=10.0,
+                 damping_ratio=1.0, constraint=None, task='pose', k_fp=0.0, k_fi=0.0,
+                 k_damp=None, i_max=math.inf, motion_i_max=math.inf, **options):
+        super().__init__(robot, task, k_fp=k_fp, k_fi=k_fi, k_damp=k_damp, i_max=i_max,
+                         **options)
+        self.kp, self.kd = pd_gains(self.m, kp, kd, natural_frequency, damping_ratio)
+        self.ki = gain_vector(ki, self.m, 'ki')
+        self.motion_i_max = gain_vector(motion_i_max, self.m, 'motion_i_max', allow_inf=True)
+        self.e_int = np.zeros(self.m)
+        if constraint is None:
+            self.constraint = None
+        else:
+            A = np.asarray(constraint, dtype=float)
+            if A.shape == (3,):
+                A = constraint_from_normal(A, self.dyn.task)
+            if A.ndim != 2 or A.shape[1] != self.m or not np.all(np.isfinite(A)):
+                raise ValueError(f'constraint must be a surface normal (3,) or a (k, {self.m}) '
+                                 f'matrix, got shape {A.shape}')
+            if np.linalg.matrix_rank(A) != A.shape[0]:
+                raise ValueError('constraint rows must be linearly independent')
+            self.constraint = A
+        self.A = np.zeros((0, self.m))
+        self.P = np.eye(self.m)
+
+    def _reset_integrators(self):
+        super()._reset_integrators()
+        self.e_int = np.zeros(self.m)
+
+    def _compute(self, dt, ref, wrench):
+        d = self.dyn
+        m = self.m
+        p_d, R_d, twist, accel, F_d, axes = ref
+        A = self.constraint if self.constraint is not None else constraint_from_axes(axes, m)
+        self.A = A
+        P = projection_matrix(A, d.lambda_inv)
+        self.P = P
+        # Motion servo; the error along the constraints is not fed back (P removes it).
+        e = d.task_error(p_d, R_d)
+        self.error = e
+        a = accel[:m] + self.kd * (twist[:m] - d.task_twist()) + self.kp * e
+        if self.ki.any():
+            self.e_int = np.clip(self.e_int + e * dt, -self.motion_i_max, self.motion_i_max)
+            a += self.ki * self.e_int
+        # Force servo, integrating in the constrained directions only.
+        if A.shape[0]:
+            S = A.T @ np.linalg.solve(A @ A.T, A)
+        else:
+            S = np.zeros((m, m))
+        F_f = self.force_command(dt, F_d[:m], wrench[:m], S)
+        lam = d.Lambda
+        F = P @ (lam @ a) + (F_f - P @ F_f) - lam @ d.jdot_dq
+        return d.J.T @ F + self.bias() + self.posture_torque()

@@ -1,0 +1,475 @@
+"""Task-space helpers shared by the task-space, force and impedance laws (pure numpy).
+
+* ``so3_error`` / ``pose_error``: task errors on SO(3) and SE(3) (rotation vector of
+  ``R_d R^T``, not Euler-angle differences).
+* ``damped_inverse_psd`` / ``damped_pinv``: inverses that stay finite and bounded at
+  singular configurations (filtered damped least squares, documented below).
+* ``TaskDynamics``: one Pinocchio pass per control cycle that caches ``M``, ``M^-1``,
+  ``h``, the end-effector pose, ``J``, ``Jdot dq`` and the operational-space quantities.
+* ``check_*``: input validation (wrong size or non-finite input raises ``ValueError``
+  before any law state changes).
+
+Conventions (see ``laws.base``): spatial vectors are ``[linear; angular]``, world-aligned at
+the end-effector point (Pinocchio LOCAL_WORLD_ALIGNED); wrenches are the wrench the end
+effector applies to the environment (Modern Robotics' ``F_tip``).
+"""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+#: Task kinds: 'position' (m = 3, [x y z]) or 'pose' (m = 6, [x y z rx ry rz]).
+TASKS = ('position', 'pose')
+TASK_DIM = {'position': 3, 'pose': 6}
+
+#: Default eigenvalue threshold of ``J M^-1 J^T`` (1/kg, or 1/(kg m^2) for rotations):
+#: effective task masses above 1/eps = 100 kg are damped.
+LAMBDA_EPS = 1e-2
+#: Default eigenvalue threshold of ``J J^T`` (m^2 or 1): singular values of J below 0.05 are
+#: damped (joint speeds per unit task speed are bounded by 1/sqrt(eps) = 20). The panda's
+#: smallest singular value at home is 0.22, the UR5's 0.22.
+PINV_EPS = 2.5e-3
+
+_DIAG3 = (np.arange(3), np.arange(3))
+
+
+# ---------------------------------------------------------------- errors on SO(3) / SE(3)
+
+def so3_error(R_d, R):
+    """Orientation error as a rotation vector in the world frame.
+
+    ``e_R = log(R_d R^T)``: the axis-angle rotation, expressed in the world frame, that takes
+    the current orientation ``R`` to the desired ``R_d`` (``R_d = exp([e_R]) R``). It is the
+    SO(3) counterpart of ``x_d - x`` (seed 000, task-space error ``x_e = x_d - x``), and its
+    rate is ``w_d - w`` to first order in the error (exactly when the error axis is fixed).
+
+    Parameters
+    ----------
+    R_d, R : ndarray, shape (3, 3)
+        Desired and current rotation matrices (world from end effector).
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        Rotation vector, rad, norm in [0, pi].
+    """
+    return np.asarray(pin.log3(R_d @ R.T), dtype=float)
+
+
+def pose_error(p_d, R_d, p, R):
+    """Pose error ``[p_d - p; log(R_d R^T)]``, shape (6,), m and rad, world frame.
+
+    Parameters
+    ----------
+    p_d, p : ndarray, shape (3,)
+        Desired and current end-effector positions, m.
+    R_d, R : ndarray, shape (3, 3)
+        Desired and current orientations.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+    """
+    out = np.empty(6)
+    out[:3] = p_d - p
+    out[3:] = so3_error(R_d, R)
+    return out
+
+
+# ---------------------------------------------------------------- damped inverses
+
+def filtered_inverse_eigenvalues(sigma, eps):
+    """Inverse eigenvalues with damping below ``eps``.
+
+    ``1/s`` for ``s >= eps`` and ``s / eps^2`` below: the damped-least-squares value
+    ``s / (s^2 + lambda^2)`` with the adaptive damping ``lambda^2 = eps^2 - s^2``. The map is
+    continuous at ``s = eps``, never exceeds ``1/eps`` and tends to 0 at an exact singularity
+    (no effort is spent in a direction the robot cannot move in).
+
+    Parameters
+    ----------
+    sigma : ndarray, shape (k,)
+        Eigenvalues (>= 0; tiny negative round-off is treated as 0).
+    eps : float
+        Threshold (> 0), in the units of ``sigma``.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    s = np.maximum(np.asarray(sigma, dtype=float), 0.0)
+    return np.where(s >= eps, 1.0 / np.maximum(s, eps), s / (eps * eps))
+
+
+def damped_inverse_psd(A, eps, out=None):
+    """Inverse of a symmetric positive semi-definite matrix, damped near singularity.
+
+    Fast path: ``inv(A)``; if it exists and ``0 < trace(A^-1) <= 1/eps``, the smallest
+    eigenvalue is ``>= 1/trace(A^-1) >= eps`` and the exact inverse is returned. Otherwise
+    the eigen-decomposition ``A = V diag(s) V^T`` gives
+    ``V diag(filtered_inverse_eigenvalues(s, eps)) V^T``, which equals the exact inverse in
+    every direction with ``s >= eps`` and is bounded by ``1/eps`` (2-norm). Used for the
+    operational-space inertia ``Lambda = (J M^-1 J^T)^-1`` (seed 001 / seed 003) and for
+    ``(J J^T)^-1`` in the pseudo-inverse (seed 000).
+
+    Parameters
+    ----------
+    A : ndarray, shape (k, k)
+        Symmetric positive semi-definite.
+    eps : float
+        Eigenvalue threshold (> 0), units of ``A``.
+    out : ndarray, shape (k, k), optional
+        Where to write the result.
+
+    Returns
+    -------
+    inverse : ndarray, shape (k, k)
+        Symmetric.
+    damped : bool
+        True when the damped (eigen) branch was taken.
+    """
+    inv = None
+    try:
+        inv = np.linalg.inv(A)
+        tr = inv.trace()
+        if not (0.0 < tr <= 1.0 / eps) or not math.isfinite(tr):
+            inv = None
+    except np.linalg.LinAlgError:
+        inv = None
+    damped = inv is None
+    if damped:
+        s, V = np.linalg.eigh(0.5 * (A + A.T))
+        inv = (V * filtered_inverse_eigenvalues(s, eps)) @ V.T
+    if out is None:
+        return inv, damped
+    out[...] = inv
+    return out, damped
+
+
+def damped_pinv(J, eps=PINV_EPS):
+    """Right pseudo-inverse ``J^+ = J^T (J J^T)^-1`` with damping near singularity.
+
+    Seed 000 (task-space control, ``J^+ = J^T (J J^T)^-1`` for full row rank); near a
+    singularity ``(J J^T)^-1`` is replaced by ``damped_inverse_psd(J J^T, eps)``, so the
+    singular values of ``J^+`` are ``1/s`` for ``s^2 >= eps`` and ``s/eps`` below (bounded
+    by ``1/sqrt(eps)``).
+
+    Parameters
+    ----------
+    J : ndarray, shape (m, n)
+    eps : float
+        Threshold on the eigenvalues of ``J J^T`` (units of ``J`` squared).
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+    """
+    inv, _ = damped_inverse_psd(J @ J.T, eps)
+    return J.T @ inv
+
+
+# ---------------------------------------------------------------- input validation
+
+def as_vector(value, size, what):
+    """Return ``value`` as a finite float vector of shape ``(size,)`` or raise ValueError.
+
+    Finiteness is checked on the sum (one reduction per cycle), which also refuses vectors
+    whose entries are finite but so large (~1e308) that they overflow.
+    """
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f'{what} must be a numeric vector of length {size}') from None
+    if v.shape != (size,):
+        raise ValueError(f'{what} must have shape ({size},), got {v.shape}')
+    if not math.isfinite(v.sum()):
+        raise ValueError(f'{what} must be finite, got {v}')
+    return v
+
+
+def gain_vector(value, size, what, allow_zero=True, allow_inf=False):
+    """Broadcast a scalar or per-axis gain to shape ``(size,)``; reject negative/non-finite.
+
+    ``allow_inf`` accepts ``+inf`` (limits such as an integrator clamp); NaN is always refused.
+    """
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f'{what} must be a number or {size} numbers') from None
+    if v.ndim == 0:
+        v = np.full(size, float(v))
+    if v.shape != (size,):
+        raise ValueError(f'{what} must be a scalar or have shape ({size},), got {v.shape}')
+    if np.any(np.isnan(v)) or (not allow_inf and not np.all(np.isfinite(v))):
+        raise ValueError(f'{what} must be finite, got {v}')
+    if np.any(v < 0.0) or (not allow_zero and np.any(v == 0.0)):
+        raise ValueError(f'{what} must be {"" if allow_zero else "strictly "}positive, got {v}')
+    return v.copy()
+
+
+def check_state(state, n):
+    """Validate a ``RobotState``; return ``(q, dq)``, each shape (n,), or raise ValueError."""
+    q = as_vector(getattr(state, 'q', None), n, 'state.q')
+    dq = as_vector(getattr(state, 'dq', None), n, 'state.dq')
+    t = getattr(state, 't', 0.0)
+    if not math.isfinite(float(t)):
+        raise ValueError(f'state.t must be finite, got {t}')
+    return q, dq
+
+
+def check_rotation(R, what='rotation', tol=1e-6):
+    """Return ``R`` as a (3, 3) rotation matrix or raise ValueError (tolerance on R R^T = I)."""
+    try:
+        R = np.asarray(R, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f'{what} must be a 3x3 rotation matrix') from None
+    if R.shape != (3, 3) or not math.isfinite(R.sum()):
+        raise ValueError(f'{what} must be a finite 3x3 rotation matrix, got shape {R.shape}')
+    G = R @ R.T
+    G[_DIAG3] -= 1.0
+    det = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+           - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+           + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
+    if np.abs(G).max() > tol or det < 0.0:
+        raise ValueError(f'{what} is not a rotation matrix (R R^T != I or det < 0)')
+    return R
+
+
+def check_task_reference(ref):
+    """Validate a ``TaskReference``.
+
+    Returns
+    -------
+    p : ndarray, shape (3,)
+    R : ndarray, shape (3, 3)
+    twist, accel, wrench : ndarray, shape (6,)
+    motion_axes : ndarray of bool, shape (6,)
+
+    Raises
+    ------
+    ValueError
+        On a wrong size, a non-finite value or a non-rotation matrix.
+    """
+    p = as_vector(getattr(ref, 'position', None), 3, 'reference.position')
+    R = check_rotation(getattr(ref, 'rotation', None), 'reference.rotation')
+    twist = as_vector(getattr(ref, 'twist', None), 6, 'reference.twist')
+    accel = as_vector(getattr(ref, 'accel', None), 6, 'reference.accel')
+    wrench = as_vector(getattr(ref, 'wrench', None), 6, 'reference.wrench')
+    axes = np.asarray(getattr(ref, 'motion_axes', np.ones(6, dtype=bool)))
+    if axes.shape != (6,):
+        raise ValueError(f'reference.motion_axes must have shape (6,), got {axes.shape}')
+    return p, R, twist, accel, wrench, axes.astype(bool)
+
+
+def check_wrench(wrench, required=False):
+    """Validate a measured wrench ``[f; m]`` (world frame, applied to the environment).
+
+    Returns
+    -------
+    ndarray, shape (6,), or None
+        None when ``wrench`` is None and not ``required``.
+    """
+    if wrench is None:
+        if required:
+            raise ValueError('this law needs the measured wrench (6,), got None')
+        return None
+    return as_vector(wrench, 6, 'wrench')
+
+
+# ---------------------------------------------------------------- dynamics cache
+
+class TaskDynamics:
+    """Per-cycle cache of the joint- and task-space dynamics of one robot.
+
+    ``update(q, dq)`` runs one ``pinocchio.computeAllTerms`` pass (M, h = C dq + g, joint
+    Jacobians, kinematics with velocity) plus ``computeMinverse`` and the end-effector frame
+    quantities; everything else is derived from these arrays, so a law evaluates the model
+    once per control period.
+
+    The robot obeys (Modern Robotics 8.1 / seed 000, with ``F_tip`` the wrench applied to the
+    environment) ``M(q) ddq + h(q, dq) + b dq + J^T F_tip = tau``, and in task space
+    ``xdd = J ddq + Jdot dq``.
+
+    Parameters
+    ----------
+    robot : robot_control_py.model.Robot
+        From ``load_robot`` (a ``mass_scale`` model gives a deliberately wrong controller
+        model).
+    task : {'position', 'pose'}
+        Rows of the end-effector Jacobian used as the task: 3 (linear) or 6 ([linear;
+        angular]).
+    lambda_eps : float
+        Eigenvalue threshold of ``Lambda^-1`` (see ``damped_inverse_psd``).
+
+    Attributes (valid after ``update``)
+    -----------------------------------
+    q, dq : ndarray, shape (n,)
+    M, Minv : ndarray, shape (n, n)
+        Joint-space inertia and its inverse, kg m^2.
+    h : ndarray, shape (n,)
+        ``C(q, dq) dq + g(q)``, N m.
+    g : ndarray, shape (n,)
+        Gravity torques ``g(q)``, N m.
+    friction : ndarray, shape (n,)
+        ``b dq`` (URDF viscous damping), N m.
+    p : ndarray, shape (3,)
+        End-effector position, m (world).
+    R : ndarray, shape (3, 3)
+        End-effector orientation (world from EE).
+    J6 : ndarray, shape (6, n)
+        Full EE Jacobian, LOCAL_WORLD_ALIGNED ``[linear; angular]``.
+    J : ndarray, shape (m, n)
+        Task rows of ``J6``.
+    jdot_dq : ndarray, shape (m,)
+        ``Jdot dq`` (classical acceleration with ``ddq = 0``), m/s^2 and rad/s^2.
+    twist : ndarray, shape (6,)
+        ``J6 dq``, m/s and rad/s.
+    """
+
+    def __init__(self, robot, task='pose', lambda_eps=LAMBDA_EPS):
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got '{task}'")
+        if not (math.isfinite(lambda_eps) and lambda_eps > 0.0):
+            raise ValueError(f'lambda_eps must be positive, got {lambda_eps}')
+        self.robot = robot
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.n = robot.n
+        self.task = task
+        self.m = TASK_DIM[task]
+        self.ee = robot.ee_frame_id
+        self.lambda_eps = float(lambda_eps)
+        self.damping = np.asarray(robot.damping, dtype=float).copy()
+        n, m = self.n, self.m
+        self.q = np.zeros(n)
+        self.dq = np.zeros(n)
+        self.M = np.zeros((n, n))
+        self.Minv = np.zeros((n, n))
+        self.h = np.zeros(n)
+        self.g = np.zeros(n)
+        self.friction = np.zeros(n)
+        self.p = np.zeros(3)
+        self.R = np.eye(3)
+        self.J6 = np.zeros((6, n))
+        self.J = self.J6[:m]
+        self.jdot_dq = np.zeros(m)
+        self.twist = np.zeros(6)
+        self._lam = np.zeros((m, m))
+        self._lam_inv = np.zeros((m, m))
+        self._jbar = None
+        self._fresh = False
+        self._have_lambda = False
+        self.lambda_damped = False
+
+    def update(self, q, dq):
+        """Evaluate the model at ``(q, dq)`` (one Pinocchio pass; call once per cycle).
+
+        Parameters
+        ----------
+        q, dq : ndarray, shape (n,)
+            Joint positions (rad) and velocities (rad/s).
+
+        Returns
+        -------
+        TaskDynamics
+            ``self``.
+        """
+        model, data = self.model, self.data
+        self.q[:] = q
+        self.dq[:] = dq
+        pin.computeAllTerms(model, data, self.q, self.dq)     # M (full), nle, J, v, a(ddq=0)
+        pin.updateFramePlacements(model, data)
+        self.M[:] = data.M
+        self.Minv[:] = pin.computeMinverse(model, data, self.q)
+        self.h[:] = data.nle
+        self.g[:] = data.g
+        np.multiply(self.damping, self.dq, out=self.friction)
+        oMf = data.oMf[self.ee]
+        self.p[:] = oMf.translation
+        self.R[:] = oMf.rotation
+        self.J6[:] = pin.getFrameJacobian(model, data, self.ee, pin.LOCAL_WORLD_ALIGNED)
+        acc = pin.getFrameClassicalAcceleration(model, data, self.ee,
+                                                pin.LOCAL_WORLD_ALIGNED).vector
+        self.jdot_dq[:] = acc[:self.m]
+        np.dot(self.J6, self.dq, out=self.twist)
+        self._have_lambda = False
+        self._jbar = None
+        self._fresh = True
+        return self
+
+    def _need(self):
+        if not self._fresh:
+            raise RuntimeError('TaskDynamics.update(q, dq) must be called first')
+
+    @property
+    def lambda_inv(self):
+        """``Lambda^-1 = J M^-1 J^T``, shape (m, m) (seed 001/003 operational space)."""
+        self._need()
+        if not self._have_lambda:
+            self._compute_lambda()
+        return self._lam_inv
+
+    @property
+    def Lambda(self):
+        """Operational-space inertia ``Lambda = (J M^-1 J^T)^-1``, shape (m, m), damped.
+
+        Exact where every eigenvalue of ``J M^-1 J^T`` is ``>= lambda_eps``; otherwise the
+        filtered inverse of ``damped_inverse_psd`` (``lambda_damped`` is then True), bounded
+        by ``1/lambda_eps`` kg.
+        """
+        self._need()
+        if not self._have_lambda:
+            self._compute_lambda()
+        return self._lam
+
+    def _compute_lambda(self):
+        JMinv = self.J @ self.Minv
+        self._JMinv = JMinv
+        np.dot(JMinv, self.J.T, out=self._lam_inv)
+        _, self.lambda_damped = damped_inverse_psd(self._lam_inv, self.lambda_eps,
+                                                   out=self._lam)
+        self._have_lambda = True
+
+    @property
+    def Jbar(self):
+        """Dynamically consistent generalised inverse ``Jbar = M^-1 J^T Lambda``, shape (n, m)."""
+        if self._jbar is None:
+            lam = self.Lambda
+            self._jbar = self._JMinv.T @ lam
+        return self._jbar
+
+    def null_torque(self, tau0, projection='dynamic'):
+        """Project a joint torque into the null space of the task.
+
+        ``N^T tau0 = (I - J^T Jbar^T) tau0`` (seed 003, operational-space control), which
+        produces no task acceleration (``J M^-1 N^T = 0``) when ``Lambda`` is exact.
+        ``projection='kinematic'`` uses ``I - J^T (J^+)^T`` instead (not dynamically
+        consistent: it leaks into the task; kept for comparison).
+
+        Parameters
+        ----------
+        tau0 : ndarray, shape (n,)
+            N m.
+        projection : {'dynamic', 'kinematic'}
+
+        Returns
+        -------
+        ndarray, shape (n,)
+        """
+        if projection == 'dynamic':
+            return tau0 - self.J.T @ (self.Jbar.T @ tau0)
+        if projection == 'kinematic':
+            Jp = damped_pinv(self.J)
+            return tau0 - self.J.T @ (Jp.T @ tau0)
+        raise ValueError(f"projection must be 'dynamic' or 'kinematic', got '{projection}'")
+
+    def task_error(self, p_d, R_d):
+        """Task error ``x_d - x`` of shape (m,): position, or position and SO(3) error."""
+        if self.m == 3:
+            return p_d - self.p
+        return pose_error(p_d, R_d, self.p, self.R)
+
+    def task_twist(self):
+        """Task velocity ``J dq``, shape (m,)."""
+        return self.twist[:self.m]

@@ -1,0 +1,377 @@
+"""Task-space motion control laws: inverse dynamics with J^+ and operational space (pure numpy).
+
+Both laws servo the end effector to a ``TaskReference`` with the task-space PD(+I) servo of
+seed 000 (IV. task space control),
+
+    a_x = xdd_d + Kd (xd_d - xd) + Kp x_e (+ Ki int x_e dt),     x_e = x_d - x,
+
+so that, with an exact model, the task error obeys ``e'' + Kd e' + Kp e = 0`` per axis
+(``kp = w^2``, ``kd = 2 zeta w``: unit-mass error dynamics, seed 002 ch. 11.2.2.2). The
+position error is ``p_d - p`` (m) and the orientation error is the SO(3) rotation vector
+``log(R_d R^T)`` (rad, world frame; ``kinematics.so3_error``), never a difference of Euler
+angles. Tasks are 'position' (m = 3) or 'pose' (m = 6, ``[x y z rx ry rz]``), world-aligned
+at the EE point (Pinocchio LOCAL_WORLD_ALIGNED).
+
+* ``TaskSpaceInverseDynamics``: ``ddq = J^+ (a_x - Jdot dq) + (I - J^+ J) a_0`` and
+  ``tau = M ddq + h + b dq`` (seed 000, task-space trajectory tracking with the
+  pseudo-inverse; the null-space term is the seed's ``(I - J^+ J) beta``).
+* ``OperationalSpace``: ``F = Lambda (a_x - Jdot dq)``, ``tau = J^T F + h + b dq + N^T tau_0``
+  with ``Lambda = (J M^-1 J^T)^-1`` and ``N^T = I - J^T Jbar^T``, ``Jbar = M^-1 J^T Lambda``
+  (seed 003, operational space control; equal to Khatib's ``J^T (Lambda a_x + mu + p)`` with
+  ``mu + p = Lambda (J M^-1 h - Jdot dq)``, plus the null-space share of ``h``).
+
+Null-space posture (redundant robots, n > m): the posture acceleration
+``a_0 = ddq_p + kd_n (dq_p - dq) + kp_n (q_p - q)`` is applied as ``tau_0 = M a_0`` through the
+dynamically consistent projection, so the self-motion follows ``N a_0`` and the end effector
+feels nothing (``J M^-1 N^T = 0``). The posture is the law attribute ``posture``
+(a ``JointReference``); ``None`` holds the configuration measured at ``reset``.
+
+Singularities: ``J^+`` and ``Lambda`` use the filtered damped inverses of
+``kinematics.damped_inverse_psd`` (exact above a threshold, bounded below it), so the torques
+stay finite and bounded at and near singular configurations.
+"""
+
+import math
+
+import numpy as np
+
+from .base import ControlLaw, JointReference
+from .kinematics import (as_vector, check_state, check_task_reference, check_wrench,
+                         damped_pinv, gain_vector, LAMBDA_EPS, PINV_EPS, TaskDynamics)
+
+#: Null-space projections: dynamically consistent (default) or kinematic (for comparison).
+PROJECTIONS = ('dynamic', 'kinematic')
+
+
+def pd_gains(m, kp=None, kd=None, natural_frequency=10.0, damping_ratio=1.0, what='task'):
+    """Per-axis PD gains of unit-mass error dynamics.
+
+    Explicit ``kp``/``kd`` win; otherwise ``kp = w^2`` and ``kd = 2 zeta w`` from
+    ``natural_frequency`` (rad/s) and ``damping_ratio`` (seed 000 control-law partitioning,
+    critical damping ``kv = 2 sqrt(kp)``). With ``kp`` given and ``kd`` not,
+    ``kd = 2 zeta sqrt(kp)``.
+
+    Parameters
+    ----------
+    m : int
+        Number of axes.
+    kp : float or array_like, shape (m,), optional
+        1/s^2.
+    kd : float or array_like, shape (m,), optional
+        1/s.
+    natural_frequency : float or array_like, shape (m,)
+        rad/s (> 0).
+    damping_ratio : float or array_like, shape (m,)
+        (>= 0).
+    what : str
+        Name used in error messages.
+
+    Returns
+    -------
+    kp, kd : ndarray, shape (m,)
+    """
+    zeta = gain_vector(damping_ratio, m, f'{what} damping_ratio')
+    if kp is None:
+        w = gain_vector(natural_frequency, m, f'{what} natural_frequency', allow_zero=False)
+        kp_v = w * w
+    else:
+        kp_v = gain_vector(kp, m, f'{what} kp')
+    kd_v = 2.0 * zeta * np.sqrt(kp_v) if kd is None else gain_vector(kd, m, f'{what} kd')
+    return kp_v, kd_v
+
+
+class TaskLaw(ControlLaw):
+    """Common machinery of the task-space, force and impedance laws.
+
+    Parameters
+    ----------
+    robot : robot_control_py.model.Robot or TaskDynamics
+        The controller's model (a ``TaskDynamics`` may be shared between laws of the same task
+        kind).
+    task : {'position', 'pose'}
+        Task dimension m = 3 or 6 (ignored when ``robot`` is a ``TaskDynamics``).
+    posture_kp, posture_kd : float or array_like, shape (n,), optional
+        Null-space posture gains (1/s^2, 1/s; multiplied by M). Default from
+        ``posture_frequency`` and ``posture_damping_ratio``.
+    posture_frequency : float
+        rad/s (>= 0; 0 leaves only the posture damping ``posture_kd``).
+    posture_damping_ratio : float
+    projection : {'dynamic', 'kinematic'}
+        Null-space projection (``kinematic`` is not dynamically consistent).
+    friction : bool
+        Compensate the model's viscous joint friction ``b dq``.
+    lambda_eps : float
+        Damping threshold of ``Lambda`` (see ``kinematics.damped_inverse_psd``).
+
+    Attributes
+    ----------
+    dyn : TaskDynamics
+        Model evaluated once per ``update``.
+    posture : JointReference or None
+        Null-space posture set-point; None holds the configuration measured at ``reset``.
+    rejected : int
+        Number of ``update`` calls refused for bad input.
+    error : ndarray, shape (m,)
+        Last task error ``x_d - x`` (m, rad).
+    command : ndarray, shape (n,)
+        Last returned torque, N m.
+    """
+
+    def __init__(self, robot, task='pose', *, posture_kp=None, posture_kd=None,
+                 posture_frequency=5.0, posture_damping_ratio=1.0, projection='dynamic',
+                 friction=True, lambda_eps=LAMBDA_EPS):
+        self.dyn = robot if isinstance(robot, TaskDynamics) else TaskDynamics(
+            robot, task, lambda_eps)
+        self.n, self.m = self.dyn.n, self.dyn.m
+        if projection not in PROJECTIONS:
+            raise ValueError(f"projection must be one of {PROJECTIONS}, got '{projection}'")
+        self.projection = projection
+        self.friction = bool(friction)
+        if posture_kp is None:
+            w = gain_vector(posture_frequency, self.n, 'posture_frequency')
+            posture_kp = w * w
+        self.posture_kp = gain_vector(posture_kp, self.n, 'posture_kp')
+        if posture_kd is None:
+            zeta = gain_vector(posture_damping_ratio, self.n, 'posture_damping_ratio')
+            posture_kd = 2.0 * zeta * np.sqrt(self.posture_kp)
+        self.posture_kd = gain_vector(posture_kd, self.n, 'posture_kd')
+        self._posture = None
+        self._hold = None
+        self._t_prev = None
+        self.rejected = 0
+        self.error = np.zeros(self.m)
+        self.command = np.zeros(self.n)
+
+    # -------------------------------------------------------------- posture
+
+    @property
+    def posture(self):
+        """Null-space posture ``JointReference`` (None: hold q from ``reset``)."""
+        return self._posture
+
+    @posture.setter
+    def posture(self, ref):
+        if ref is None:
+            self._posture = None
+            return
+        if not isinstance(ref, JointReference):
+            ref = JointReference.hold(ref)
+        self._posture = JointReference(as_vector(ref.q, self.n, 'posture.q'),
+                                       as_vector(ref.dq, self.n, 'posture.dq'),
+                                       as_vector(ref.ddq, self.n, 'posture.ddq'))
+
+    def posture_acceleration(self):
+        """``a_0 = ddq_p + kd_n (dq_p - dq) + kp_n (q_p - q)``, shape (n,), rad/s^2."""
+        ref = self._posture if self._posture is not None else self._hold
+        d = self.dyn
+        return ref.ddq + self.posture_kd * (ref.dq - d.dq) + self.posture_kp * (ref.q - d.q)
+
+    def posture_torque(self):
+        """Null-space torque ``N^T M a_0`` (N m, shape (n,)); zero when n <= m."""
+        if self.n <= self.m:
+            return np.zeros(self.n)
+        return self.dyn.null_torque(self.dyn.M @ self.posture_acceleration(), self.projection)
+
+    def bias(self):
+        """Model torque ``h(q, dq) + b dq`` (or ``h`` without friction), shape (n,), N m."""
+        d = self.dyn
+        return d.h + d.friction if self.friction else d.h.copy()
+
+    # -------------------------------------------------------------- cycle
+
+    def reset(self, state):
+        """Start from ``state``: zero integrators, hold the measured posture (bumpless).
+
+        Parameters
+        ----------
+        state : RobotState
+
+        Raises
+        ------
+        ValueError
+            On a wrong-size or non-finite state (nothing changes).
+        """
+        q, _ = check_state(state, self.n)
+        self._hold = JointReference.hold(q)
+        self._t_prev = float(state.t)
+        self._reset_integrators()
+
+    def _reset_integrators(self):
+        """Zero the law's integrator state (subclasses)."""
+
+    def _check_reference(self, reference):
+        return check_task_reference(reference)
+
+    def _check_wrench(self, wrench):
+        return check_wrench(wrench)
+
+    def update(self, t, state, reference, wrench=None):
+        """Compute joint torques for this control period.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        state : RobotState
+            Measured q (rad), dq (rad/s), shape (n,).
+        reference : TaskReference (JointReference for ``JointImpedance``)
+        wrench : ndarray, shape (6,), optional
+            Measured EE wrench applied to the environment ``[f; m]`` (N, N m), world-aligned
+            at the EE point.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Joint torques, N m.
+
+        Raises
+        ------
+        ValueError
+            Wrong-size or non-finite input, or time running backwards: the call is counted in
+            ``rejected`` and no law state changes.
+        """
+        try:
+            q, dq = check_state(state, self.n)
+            ref = self._check_reference(reference)
+            w = self._check_wrench(wrench)
+            t = float(t)
+            if not math.isfinite(t):
+                raise ValueError(f't must be finite, got {t}')
+            if self._t_prev is not None and t < self._t_prev:
+                raise ValueError(f'time went backwards ({t} < {self._t_prev} s); '
+                                 'call reset(state) after a clock jump')
+        except ValueError:
+            self.rejected += 1
+            raise
+        if self._t_prev is None:
+            self.reset(state)
+        dt = t - self._t_prev
+        self._t_prev = t
+        self.dyn.update(q, dq)
+        tau = self._compute(dt, ref, w)
+        self.command = tau
+        return tau.copy()
+
+    def _compute(self, dt, ref, wrench):
+        raise NotImplementedError
+
+
+class _TaskServo(TaskLaw):
+    """Task-space PD(+I) servo shared by the two motion laws."""
+
+    def __init__(self, robot, kp=None, kd=None, *, ki=0.0, i_max=math.inf,
+                 natural_frequency=10.0, damping_ratio=1.0, task='pose',
+                 wrench_feedforward=False, **options):
+        super().__init__(robot, task, **options)
+        self.kp, self.kd = pd_gains(self.m, kp, kd, natural_frequency, damping_ratio)
+        self.ki = gain_vector(ki, self.m, 'ki')
+        self.i_max = gain_vector(i_max, self.m, 'i_max', allow_inf=True)
+        self.wrench_feedforward = bool(wrench_feedforward)
+        self.e_int = np.zeros(self.m)
+
+    def _reset_integrators(self):
+        self.e_int = np.zeros(self.m)
+
+    def task_acceleration(self, dt, ref):
+        """Servo ``a_x = xdd_d + Kd (xd_d - xd) + Kp e + Ki int e``, shape (m,) (seed 000)."""
+        p_d, R_d, twist, accel, _, _ = ref
+        d = self.dyn
+        e = d.task_error(p_d, R_d)
+        self.error = e
+        a = accel[:self.m] + self.kd * (twist[:self.m] - d.task_twist()) + self.kp * e
+        if self.ki.any():
+            self.e_int = np.clip(self.e_int + e * dt, -self.i_max, self.i_max)
+            a += self.ki * self.e_int
+        return a
+
+    def _wrench_torque(self, wrench):
+        if self.wrench_feedforward and wrench is not None:
+            return self.dyn.J.T @ wrench[:self.m]
+        return 0.0
+
+
+class TaskSpaceInverseDynamics(_TaskServo):
+    """Task-space inverse dynamics with the (damped) pseudo-inverse.
+
+    ``ddq = J^+ (a_x - Jdot dq) + (I - J^+ J) a_0``, ``tau = M ddq + h + b dq``
+    (seed 000, "trajectory tracking in the task space", error dynamics
+    ``x_e'' + Kv x_e' + Kp x_e = 0`` because ``J J^+ = I``). ``J^+`` is
+    ``kinematics.damped_pinv`` (exact for singular values of J above ``sqrt(pinv_eps)``).
+    The joint acceleration has the smallest norm among those that realise ``a_x``; the
+    posture acceleration ``a_0`` only acts through ``I - J^+ J``.
+
+    Parameters
+    ----------
+    robot : Robot or TaskDynamics
+    kp, kd : float or array_like, shape (m,), optional
+        Task gains, 1/s^2 and 1/s (``[x y z rx ry rz]`` for 'pose'). Default
+        ``kp = w^2``, ``kd = 2 zeta w``.
+    ki : float or array_like, shape (m,)
+        Integral gain, 1/s^3 (default 0).
+    i_max : float or array_like, shape (m,)
+        Clamp of ``int e dt`` per axis (m s, rad s).
+    natural_frequency, damping_ratio : float or array_like
+        Design of the default gains (rad/s, -).
+    task : {'position', 'pose'}
+    wrench_feedforward : bool
+        Add ``J^T F_tip`` of the measured wrench (seed 000's ``J^T f`` term); off by default
+        (this is a free-space motion law).
+    pinv_eps : float
+        Threshold on the eigenvalues of ``J J^T`` (m^2).
+    **options
+        See ``TaskLaw`` (posture gains, ``friction``).
+    """
+
+    def __init__(self, robot, kp=None, kd=None, *, pinv_eps=PINV_EPS, **options):
+        super().__init__(robot, kp, kd, **options)
+        if not (math.isfinite(pinv_eps) and pinv_eps > 0.0):
+            raise ValueError(f'pinv_eps must be positive, got {pinv_eps}')
+        self.pinv_eps = float(pinv_eps)
+
+    def _compute(self, dt, ref, wrench):
+        d = self.dyn
+        a = self.task_acceleration(dt, ref)
+        Jp = damped_pinv(d.J, self.pinv_eps)
+        ddq = Jp @ (a - d.jdot_dq)
+        if self.n > self.m:
+            a0 = self.posture_acceleration()
+            ddq += a0 - Jp @ (d.J @ a0)
+        return d.M @ ddq + self.bias() + self._wrench_torque(wrench)
+
+
+class OperationalSpace(_TaskServo):
+    """Operational-space control (Khatib) with a null-space posture task.
+
+    ``tau = J^T Lambda (a_x - Jdot dq) + h + b dq + (I - J^T Jbar^T) M a_0`` with
+    ``Lambda = (J M^-1 J^T)^-1`` and ``Jbar = M^-1 J^T Lambda`` (seed 003, "operational space
+    control": ``tau = J^T F + (I - J^T Jbar^T) tau_0``, ``F = M_x xdd + C_x + G_x``). With an
+    exact model the task acceleration is ``xdd = a_x`` (error dynamics
+    ``e'' + Kd e' + Kp e = 0``) whatever the posture does, since ``J M^-1 N^T = 0``.
+
+    ``Lambda`` is damped near singularities (``TaskDynamics.Lambda``): eigenvalues of
+    ``J M^-1 J^T`` below ``lambda_eps`` are filtered, so ``|F| <= |a_x - Jdot dq| / lambda_eps``.
+
+    Parameters
+    ----------
+    robot : Robot or TaskDynamics
+    kp, kd, ki, i_max, natural_frequency, damping_ratio, task, wrench_feedforward
+        As ``TaskSpaceInverseDynamics``.
+    **options
+        See ``TaskLaw`` (posture gains, ``projection``, ``friction``, ``lambda_eps``).
+
+    Attributes
+    ----------
+    force : ndarray, shape (m,)
+        Last task wrench ``F = Lambda (a_x - Jdot dq)`` (N, N m).
+    """
+
+    def __init__(self, robot, kp=None, kd=None, **options):
+        super().__init__(robot, kp, kd, **options)
+        self.force = np.zeros(self.m)
+
+    def _compute(self, dt, ref, wrench):
+        d = self.dyn
+        a = self.task_acceleration(dt, ref)
+        self.force = d.Lambda @ (a - d.jdot_dq)
+        return (d.J.T @ self.force + self.bias() + self.posture_torque()
+                + self._wrench_torque(wrench))
