@@ -551,10 +551,7 @@ class ControllerNode(Node):
             tau = None if tau is None else tau[idx]
         if not (np.isfinite(q).all() and np.isfinite(dq).all()):
             raise ValueError('non-finite position or velocity')
-        t = stamp_seconds(msg.header.stamp)
-        if t == 0.0:
-            t = self.get_clock().now().nanoseconds * 1e-9
-        return RobotState(t, q, dq, tau)
+        return RobotState(stamp_seconds(msg.header.stamp), q, dq, tau)
 
     def _on_joint_reference(self, msg):
         try:
@@ -785,7 +782,8 @@ class ControllerNode(Node):
         span = state.t - ring[k]
         ring[k] = state.t
         if span > 0.0:
-            self.loop_rate = min(self.cycles, RATE_WINDOW) / span
+            # ring[k] held the time RATE_WINDOW + 1 cycles ago (or of the first cycle)
+            self.loop_rate = min(self.cycles - 1, RATE_WINDOW + 1) / span
         if self.cycles % self._divider == 0:
             self._publish_state(state, ref, fb, err, err_rate, u)
 
