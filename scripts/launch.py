@@ -260,9 +260,18 @@ def node_executable(node):
     return 'sim_node' if node == names.SIM_NODE else node
 
 
+def installed_executable(node, prefix=sys.prefix):
+    """``<prefix>/lib/<pkg>/<exe>`` of a node (what ``ros2 run`` starts)."""
+    return os.path.join(prefix, 'lib', node_package(node), node_executable(node))
+
+
+def installed(node, prefix=sys.prefix):
+    return os.access(installed_executable(node, prefix), os.X_OK)
+
+
 def child_command(node, params, from_source=False, prefix=sys.prefix):
     """Command line of one node: the installed ``lib/<pkg>/<exe>``, or ``python -m``."""
-    exe = os.path.join(prefix, 'lib', node_package(node), node_executable(node))
+    exe = installed_executable(node, prefix)
     if from_source or not os.access(exe, os.X_OK):
         cmd = [sys.executable, '-m', NODE_MODULES[node][0]]
     else:
@@ -545,6 +554,8 @@ class Run:
         self.children = Children()
         self.nodes = []
         self.failure = None
+        self.shutdown_errors = {}
+        self.from_source = bool(args.from_source)
         self.t_start = None
         self.t_end = None
         self.info = {'argv': sys.argv, 'scenario': plan.scenario.path, 'robot': plan.robot,
@@ -565,7 +576,7 @@ class Run:
         logs = os.path.join(self.run_dir, 'logs')
         os.makedirs(logs, exist_ok=True)
         for name in self.plan.nodes:
-            cmd = child_command(name, self.plan.params[name], self.args.from_source)
+            cmd = child_command(name, self.plan.params[name], self.from_source)
             child = self.children.start(name, cmd, env, os.path.join(logs, name + '.log'))
             self.info['children'][name] = {'pid': child.pid, 'command': cmd}
         self.write_info()
@@ -609,11 +620,36 @@ class Run:
             self.progress.show(f'waiting for {", ".join(missing)[:100]}')
             time.sleep(0.1)
 
+    def wait_active(self, log, controller, timeout=10.0):
+        """Wait until the sim announces ``controller`` as the active one."""
+        deadline = time.monotonic() + timeout
+        while log.latest['active'] != controller:
+            self.check()
+            if time.monotonic() > deadline:
+                raise LaunchError(
+                    f'the sim did not make {controller} active within {timeout:.0f} s (active: '
+                    f"{log.latest['active'] or 'none'}); see the logs in {self.run_dir}/logs")
+            time.sleep(0.01)
+
+    def wait_for_clock(self, log, timeout=10.0):
+        """Wait until sim time has advanced past its start value (the sim is stepping)."""
+        t0, deadline = log.sim_time, time.monotonic() + timeout
+        while log.sim_time <= t0 + 0.01:
+            self.check()
+            if time.monotonic() > deadline:
+                raise LaunchError(f'sim time does not advance (stays at {log.sim_time:.3f} s) '
+                                  f'after activating {self.plan.controllers[0]}')
+            time.sleep(0.01)
+
     def scenario_loop(self, conductor):
         plan, log = self.plan, conductor.log
+        # The controller first: in lockstep the sim (and the generator's clock) only
+        # advances while a controller answers; the scenario starts once that clock runs.
+        conductor.activate(plan.controllers[0], check=self.check)
+        self.wait_active(log, plan.controllers[0])
+        self.wait_for_clock(log)
         self.t_start = log.sim_time
         conductor.load_scenario(plan.scenario.path, check=self.check)
-        conductor.activate(plan.controllers[0], check=self.check)
         self.say(f'scenario {plan.scenario.name} ({plan.scenario.kind}): {plan.duration:.2f} s'
                  f', {" -> ".join(plan.controllers)}'
                  f'{", lockstep" if self.args.lockstep else ""}')
@@ -676,7 +712,8 @@ def finish(run, log, recording, kinematics, effort_limit, out=sys.stdout):
     windows = res.active_windows(data, t0, t1)
     results = res.evaluate(data, plan.scenario.kind, effort_limit, kinematics, t0, t1,
                            windows)
-    table = res.format_table(results)
+    table = res.format_table(results) if results else (
+        'no controller was active long enough to measure anything\n')
     notes = res.notes(results, plan.scenario.kind)
     mode = ('one process' if run.args.one_process else 'separate processes') + (
         ', lockstep' if run.args.lockstep else ', real time')
@@ -697,18 +734,10 @@ def finish(run, log, recording, kinematics, effort_limit, out=sys.stdout):
                             active_events=data.active_events, recorded_messages=counts))
     if not run.args.no_plots and data.t.size:
         from robot_control_py import plots
-        sel = (data.t >= t0 - 0.5)
-        plots.make_plots(_trim(data, sel), run.run_dir, plan.scenario.kind, effort_limit,
-                         kinematics, t0, windows)
+        from robot_control_py.recording import clip
+        plots.make_plots(clip(data, t0 - 0.5, t1), run.run_dir, plan.scenario.kind,
+                         effort_limit, kinematics, t0, windows)
     return results
-
-
-def _trim(data, keep):
-    """The joint-state part of ``data`` restricted to ``keep`` (others left as they are)."""
-    import copy
-    d = copy.copy(data)
-    d.t, d.q, d.dq, d.tau = data.t[keep], data.q[keep], data.dq[keep], data.tau[keep]
-    return d
 
 
 def execute(args, plan, run_dir, out=sys.stdout):
@@ -720,12 +749,18 @@ def execute(args, plan, run_dir, out=sys.stdout):
     from robot_control_py.recording import McapRecording, RunLog
 
     os.makedirs(run_dir, exist_ok=True)
-    env = child_env(args.domain_id, args.from_source)
+    missing = [n for n in plan.nodes if not args.one_process and not installed(n)]
+    from_source = args.from_source or bool(missing)
+    env = child_env(args.domain_id, from_source)
     os.environ.update({k: env[k] for k in (names.DISCOVERY_ENV, 'AMENT_PREFIX_PATH')})
     if args.domain_id is not None:
         os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
     run = Run(args, plan, run_dir, out)
+    run.from_source = from_source
     run.write_info()
+    if missing and not args.from_source:
+        run.say(f'note: {", ".join(missing)} not installed in {sys.prefix}/lib (run '
+                f'scripts/setup.sh); running the nodes from the source tree')
     code, interrupted = EXIT_OK, None
 
     def on_term(signum, frame):
@@ -775,10 +810,11 @@ def execute(args, plan, run_dir, out=sys.stdout):
         if conductor is not None:
             conductor.recorder.paused = True
         codes = run.children.stop()
-        for name, c in codes.items():
-            if c not in (0, None) and code == EXIT_OK:
-                run.failure = f'{name} exited with code {c} when asked to stop'
-                code = EXIT_FAILED
+        # A node that fails while being stopped is reported but does not fail a completed
+        # run: rclpy can raise from a take racing the SIGINT shutdown under load (the
+        # same race as ros/joint_state_publisher#117).
+        run.shutdown_errors = {name: c for name, c in codes.items() if c not in (0, None)
+                               and not (run.failure and name in run.failure)}
         stop.set()
         if spinner is not None:
             spinner.join(timeout=5.0)
@@ -797,6 +833,9 @@ def execute(args, plan, run_dir, out=sys.stdout):
             recording.close()
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
+    for name, c in run.shutdown_errors.items():
+        run.say(f'warning: {name} exited with {"signal " + str(-c) if c < 0 else "code " + str(c)}'
+                f' when asked to stop; see {os.path.join(run_dir, "logs", name + ".log")}')
     if interrupted:
         run.say(f'{interrupted}: every node stopped; partial output in {run_dir}')
     if run.failure:
@@ -804,7 +843,7 @@ def execute(args, plan, run_dir, out=sys.stdout):
     run.info.update(exit_code=code, failure=run.failure, interrupted=interrupted,
                     t_start=run.t_start, t_end=run.t_end,
                     recorded=None if conductor is None else conductor.recorder.received,
-                    exit_codes=codes)
+                    exit_codes=codes, shutdown_errors=run.shutdown_errors)
     run.write_info()
     if log.samples:
         try:

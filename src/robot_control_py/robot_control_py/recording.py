@@ -305,6 +305,36 @@ class RunData:
     events: list = field(default_factory=list)
 
 
+def clip(data, t0=-np.inf, t1=np.inf):
+    """A copy of ``data`` with every signal restricted to sim times in ``[t0, t1]``."""
+    import copy
+    d = copy.copy(data)
+
+    def keep(t):
+        return (t >= t0) & (t <= t1)
+
+    k = keep(data.t)
+    d.t, d.q, d.dq, d.tau = data.t[k], data.q[k], data.dq[k], data.tau[k]
+    k = keep(data.ref_t)
+    d.ref_t, d.ref_q, d.ref_dq, d.ref_ddq = (data.ref_t[k], data.ref_q[k], data.ref_dq[k],
+                                             data.ref_ddq[k])
+    k = keep(data.task_t)
+    for name in ('task_t', 'task_position', 'task_quaternion', 'task_twist', 'task_wrench',
+                 'task_motion_axes'):
+        setattr(d, name, getattr(data, name)[k])
+    k = keep(data.wrench_t)
+    d.wrench_t, d.wrench = data.wrench_t[k], data.wrench[k]
+    k = keep(data.status_t)
+    d.status_t, d.status_rtf, d.status_rate = (data.status_t[k], data.status_rtf[k],
+                                               data.status_rate[k])
+    d.controllers = {}
+    for name, c in data.controllers.items():
+        k = keep(c['t'])
+        d.controllers[name] = {key: (v[k] if isinstance(v, np.ndarray) else v)
+                               for key, v in c.items()}
+    return d
+
+
 def _matrix(rows, width=None):
     """Stack lists of floats into (N, width), padding short rows with NaN."""
     if width is None:

@@ -1,0 +1,157 @@
+"""scripts/launch.py end to end: runs, outputs, a dying child, Ctrl-C.
+
+Each test starts the launcher as a subprocess (on this session's ROS_DOMAIN_ID, localhost
+only) with the joint_step scenario in lockstep: hold 1 s, then joints 1, 4 and 7 step by
+0.2 rad, so the largest joint error of the run is the step itself, 0.2 sqrt(3) rad (the
+joints have not moved yet at the first state after the step). Run `scripts/setup.sh` first
+so that the installed executables are current (else the launcher runs the source tree).
+"""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+LAUNCH = os.path.join(ROOT, 'scripts', 'launch.py')
+STEP_NORM = 0.2 * math.sqrt(3)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def launch(run_dir, *extra, duration=1.8):
+    cmd = [sys.executable, LAUNCH, '--scenario', 'joint_step', '--lockstep', '--only-used',
+           '--duration', str(duration), '--run-dir', str(run_dir), *extra]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, cwd=ROOT)
+
+
+def wait_for(predicate, timeout, what):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+def alive(pid):
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().split(')')[-1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def child_pids(run_dir):
+    with open(os.path.join(run_dir, 'run.json')) as f:
+        return {name: c['pid'] for name, c in json.load(f)['children'].items()}
+
+
+def started(run_dir, out_path):
+    """True once the launcher has started the scenario (it says so on stdout)."""
+    return os.path.exists(out_path) and 'scenario joint_step' in open(out_path).read()
+
+
+def finish(proc, timeout):
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        raise AssertionError(f'launcher did not exit within {timeout} s:\n{out}')
+    return proc.returncode, out
+
+
+def check_outputs(run_dir, out):
+    from robot_control_py.recording import read_topics
+    files = set(os.listdir(run_dir))
+    assert {'results.md', 'results.json', 'recording.mcap', 'run.json', 'joints.png',
+            'error.png', 'efforts.png'} <= files, files
+    res = json.load(open(os.path.join(run_dir, 'results.json')))
+    [c] = res['controllers']
+    assert c['controller'] == 'joint_pid_controller' and c['steps'] == 1
+    assert c['max'] == pytest.approx(STEP_NORM, rel=0.02)
+    assert 0.0 < c['rms'] < c['max'] and c['samples'] > 1000
+    assert 0.05 < c['settling_time'] < 0.8          # the step happens 0.8 s before the end
+    assert c['loop_rate'] > 0.0
+    assert 'joint_pid_controller' in open(os.path.join(run_dir, 'results.md')).read()
+    assert 'joint_pid_controller' in out and 'overshoot' in out
+    topics = read_topics(os.path.join(run_dir, 'recording.mcap'))
+    for t in ('/joint_states', '/joint_reference', '/joint_commands', '/clock',
+              '/joint_pid_controller/controller_state', '/sim/status', '/active_controller'):
+        assert topics.get(t, (None, 0))[1] > 0, (t, topics)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', DeprecationWarning)
+        from mcap_ros2.reader import read_ros2_messages
+    first = next(iter(read_ros2_messages(os.path.join(run_dir, 'recording.mcap'),
+                                         topics=['/joint_states'])))
+    assert len(first.ros_msg.position) == 7 and first.ros_msg.name[0] == 'panda_joint1'
+
+
+@pytest.mark.parametrize('mode', [[], ['--one-process']], ids=['processes', 'one_process'])
+def test_joint_step_run_writes_results_plots_and_recording(tmp_path, mode):
+    run_dir = tmp_path / 'run'
+    code, out = finish(launch(run_dir, *mode), timeout=120)
+    assert code == 0, out
+    check_outputs(str(run_dir), out)
+    if not mode:
+        for pid in child_pids(run_dir).values():
+            assert not alive(pid)
+
+
+def test_a_dying_child_stops_the_run(tmp_path):
+    run_dir, out_path = tmp_path / 'run', tmp_path / 'out.txt'
+    with open(out_path, 'w') as out_file:
+        proc = subprocess.Popen(
+            [sys.executable, LAUNCH, '--scenario', 'joint_step', '--lockstep', '--only-used',
+             '--duration', '60', '--run-dir', str(run_dir), '--no-plots'],
+            stdout=out_file, stderr=subprocess.STDOUT, cwd=ROOT)
+        try:
+            wait_for(lambda: started(run_dir, out_path), 60, 'the scenario to start')
+            pids = child_pids(run_dir)
+            os.kill(pids['trajectory_generator'], signal.SIGKILL)
+            t_kill = time.monotonic()
+            code = proc.wait(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    out = open(out_path).read()
+    assert code == 1, out
+    assert time.monotonic() - t_kill < 20
+    assert 'trajectory_generator' in out and 'died (signal 9)' in out
+    for pid in pids.values():
+        assert not alive(pid), (pid, out)
+    run = json.load(open(run_dir / 'run.json'))
+    assert run['exit_code'] == 1 and 'trajectory_generator' in run['failure']
+
+
+def test_ctrl_c_stops_everything_cleanly(tmp_path):
+    run_dir, out_path = tmp_path / 'run', tmp_path / 'out.txt'
+    with open(out_path, 'w') as out_file:
+        proc = subprocess.Popen(
+            [sys.executable, LAUNCH, '--scenario', 'joint_step', '--lockstep', '--only-used',
+             '--duration', '60', '--run-dir', str(run_dir), '--no-plots'],
+            stdout=out_file, stderr=subprocess.STDOUT, cwd=ROOT)
+        try:
+            wait_for(lambda: started(run_dir, out_path), 60, 'the scenario to start')
+            pids = child_pids(run_dir)
+            proc.send_signal(signal.SIGINT)
+            code = proc.wait(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    out = open(out_path).read()
+    assert code == 130, out
+    assert 'Traceback' not in out and 'interrupted' in out
+    for pid in pids.values():
+        assert not alive(pid), (pid, out)
+    # what was recorded until then is a valid file
+    from robot_control_py.recording import read_topics
+    assert read_topics(str(run_dir / 'recording.mcap'))['/joint_states'][1] > 0
