@@ -396,9 +396,9 @@ def test_static_press_wrench_message_balances_joint_torques(executor):
     dyn = sim.core.dyn
     push = np.array([0.0, 0.0, -15.0, 0.0, 0.0, 0.0])
     d.policy = lambda s: (dyn.gravity(_q(s)) + dyn.jacobian(_q(s)).T @ push
-                          - 2.0 * np.array(s.velocity))
+                          - 6.0 * np.array(s.velocity))
     d.wait_connected(sim)
-    _run_steps(d, 3000)
+    _run_steps(d, 1500)
     d.policy = None
     s = d.states[-1]
     assert d.spin_until(lambda: any(_stamp_ns(w) == _stamp_ns(s) for w in d.wrenches))
