@@ -10,6 +10,7 @@ together: twist = d/dt pose, a straight line, trapezoid times d/v + v/a).
 
 import math
 import os
+import signal
 import subprocess
 import time
 
@@ -769,8 +770,31 @@ def test_another_robot_without_acceleration_limits(executor):
 def test_the_executable_refuses_a_bad_parameter_at_start():
     path = os.path.join(VENV, 'lib', names.CONTROL_PACKAGE, names.TRAJECTORY)
     assert os.access(path, os.X_OK), f'{path} missing: run scripts/setup.sh'
-    res = subprocess.run([path, '--ros-args', '-p', 'start_from:=origin'], env=localhost_only(),
-                         capture_output=True, text=True, timeout=60)
-    assert res.returncode == 1
-    assert 'start_from must be one of setpoint, measured' in res.stderr
-    assert 'Traceback' not in res.stderr + res.stdout
+    for arg, reason in (('start_from:=origin', 'start_from must be one of setpoint, measured'),
+                        ('scenario:=no_such_scenario', 'cannot read scenario')):
+        res = subprocess.run([path, '--ros-args', '-p', arg], env=localhost_only(),
+                             capture_output=True, text=True, timeout=60)
+        assert res.returncode == 1
+        assert reason in res.stderr
+        assert 'Traceback' not in res.stderr + res.stdout
+
+
+def test_the_installed_executable_finds_shipped_scenarios_without_an_ament_index(executor):
+    path = os.path.join(VENV, 'lib', names.CONTROL_PACKAGE, names.TRAJECTORY)
+    env = localhost_only()
+    env.pop('AMENT_PREFIX_PATH', None)
+    proc = subprocess.Popen([path, '--ros-args', '-p', 'scenario:=joint_step'], env=env,
+                            cwd='/', stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = rclpy.create_node('trajectory_exe_probe', context=executor.context)
+    executor.add_node(probe)
+    try:
+        assert spin_until(executor, lambda: proc.poll() is not None
+                          or names.TRAJECTORY in probe.get_node_names(), timeout=30.0)
+        assert proc.poll() is None, proc.communicate()[0]
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 0 and 'Traceback' not in out, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

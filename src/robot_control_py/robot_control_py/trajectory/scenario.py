@@ -88,6 +88,7 @@ line, figure eight) a short quintic brake brings the motion to rest first.
 from dataclasses import dataclass, field
 import math
 import os
+import sys
 from typing import Any, List, Optional
 
 import numpy as np
@@ -109,8 +110,9 @@ def _scenario_dir():
     try:        # installed: share/robot_control_py/scenarios
         from ament_index_python.packages import get_package_share_directory
         return os.path.join(get_package_share_directory(names.CONTROL_PACKAGE), 'scenarios')
-    except Exception:       # no ament index: keep the source-tree path
-        return here
+    except Exception:       # no ament index (AMENT_PREFIX_PATH unset): the install prefix
+        prefix = os.path.join(sys.prefix, 'share', names.CONTROL_PACKAGE, 'scenarios')
+        return prefix if os.path.isdir(prefix) else here
 
 
 #: Folder of the shipped scenario files (source tree, else the installed share folder).
