@@ -359,3 +359,45 @@ def test_activation_without_a_sim_is_undone_with_the_reason(ros_context):
         ex.remove_node(node)
         node.destroy_node()
         ex.shutdown()
+
+
+def test_control_rate_hold_stale_reference_and_saturation_metric(ros_context):
+    system = System(ros_context, ct_params=[Parameter('control_rate', value=250.0),
+                                            Parameter('reference_timeout', value=0.05)])
+    try:
+        ct = system.ct
+        system.activate(ct)
+        system.run_for(0.005)
+        n0 = len(system.commands)
+        # a step big enough to saturate joints 2 and 4 at first (M kp e0 > 87 N m)
+        step = np.array([0.0, -0.3, 0.0, 0.3, 0.0, 0.0, 0.0])
+        system.send_reference(HOME + step)
+        system.run_for(0.2)
+        cmds = [c for c in system.commands[n0:] if c.controller == names.COMPUTED_TORQUE]
+        data = np.array([list(c.data) for c in cmds])
+        # every state is answered, but the law runs at 250 Hz: the command changes only
+        # every 4th period (zero-order hold in between)
+        np.testing.assert_allclose(np.diff([stamp(c) for c in cmds]), DT, atol=1e-9)
+        changes = np.flatnonzero(np.abs(np.diff(data, axis=0)).max(axis=1) > 0) + 1
+        assert changes.size > 10 and np.all(np.diff(changes) == 4)
+        # the reference went stale 0.05 s after it arrived: the node then holds the measured
+        # position of that moment (so the error it reports is zero again there)
+        msgs = [m for m in system.controller_states[names.COMPUTED_TORQUE] if m.active]
+        got = [m for m in msgs if np.allclose(m.reference, HOME + step)]
+        assert got, 'the step never arrived'
+        t_ref = stamp(got[0])
+        held = [m for m in msgs if stamp(m) > t_ref and not np.allclose(m.reference,
+                                                                        HOME + step)]
+        assert held and stamp(held[0]) == pytest.approx(t_ref + 0.05, abs=1.5 * DT)
+        np.testing.assert_allclose(held[0].error, 0.0, atol=1e-12)
+        np.testing.assert_allclose(held[-1].reference, held[0].reference, atol=1e-12)
+        # saturation_fraction: the fraction of cycles with a command at an effort limit
+        limit = DYN.robot.effort_limit
+        all_cmds = np.array([list(c.data) for c in system.commands
+                             if c.controller == names.COMPUTED_TORQUE])
+        last = msgs[-1]
+        at_limit = np.count_nonzero((np.abs(all_cmds[:last.cycles]) >= limit).any(axis=1))
+        assert at_limit > 0
+        assert last.saturation_fraction == pytest.approx(at_limit / last.cycles, rel=1e-12)
+    finally:
+        system.close()

@@ -723,7 +723,7 @@ class ControllerNode(Node):
                         self._ztime + period, t + 0.5 * period)
             self._t_prev = t
             self._publish_command(msg, u)
-            self._account(state, u)
+            self._account(msg, state, u)
 
     def _start(self, state):
         """Bumpless start: reset the law from ``state`` and hold the measured position."""
@@ -770,7 +770,7 @@ class ControllerNode(Node):
         cmd.data = _farray(u)
         self._cmd_pub.publish(cmd)
 
-    def _account(self, state, u):
+    def _account(self, msg, state, u):
         """Update the running metrics and publish ~/controller_state (decimated)."""
         ref, fb, err, err_rate = self.measure(state, self._reference)
         self.metrics.update(err, self._saturated)
@@ -785,7 +785,7 @@ class ControllerNode(Node):
             # ring[k] held the time RATE_WINDOW + 1 cycles ago (or of the first cycle)
             self.loop_rate = min(self.cycles - 1, RATE_WINDOW + 1) / span
         if self.cycles % self._divider == 0:
-            self._publish_state(state, ref, fb, err, err_rate, u)
+            self._publish_state(msg, ref, fb, err, err_rate, u)
 
     def measure(self, state, reference):
         """Reference, feedback, error and error rate of ControllerState, each shape (m,).
@@ -804,9 +804,9 @@ class ControllerNode(Node):
                               pin.log3(reference.rotation @ pose.rotation.T)])
         return ref, fb, err, reference.twist - twist
 
-    def _publish_state(self, state, ref, fb, err, err_rate, u):
+    def _publish_state(self, msg, ref, fb, err, err_rate, u):
         s = self._state_out
-        s.header.stamp = self._state_msg.header.stamp
+        s.header.stamp = msg.header.stamp
         s.law = self._law_name
         s.active = self.commanding
         s.command_mode = self._command_mode
