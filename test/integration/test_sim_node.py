@@ -150,7 +150,7 @@ def test_real_time_states_names_order_rate_and_topics(executor):
     stamps = [_stamp_ns(s) for s in d.states]
     assert all(b - a >= 1_000_000 for a, b in zip(stamps, stamps[1:]))   # 1 ms sim periods
     assert d.clock and d.wrenches and d.wrenches[-1].header.frame_id == names.FT_FRAME
-    st = d.last_status(lambda s: s.achieved_rate > 0.0, timeout=5.0)
+    st = d.last_status(lambda s: s.achieved_rate > 0.0 and s.steps > 100, timeout=5.0)
     assert st.holding and not st.lockstep and st.target_rate == 1000.0
     assert st.achieved_rate > 300.0 and st.real_time_factor > 0.3
     assert d.active and d.active[-1].data == ME

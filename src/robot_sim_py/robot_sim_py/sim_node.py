@@ -523,6 +523,8 @@ class SimNode(Node):
         return super().destroy_node()
 
     def _run(self):
+        with self.lock:
+            self._window = (time.monotonic(), self._periods, self.core.t)
         try:
             if self._lockstep:
                 self._run_lockstep()
@@ -647,10 +649,10 @@ class SimNode(Node):
         if periodic:
             w0, p0, t0 = self._window
             dt = now - w0
-            if dt > 0.0:
+            if dt >= 0.5 * STATUS_PERIOD:        # a window long enough to mean something
                 self._achieved = (self._periods - p0) / dt
                 self._rtf = (core.t - t0) / dt
-            self._window = (now, self._periods, core.t)
+                self._window = (now, self._periods, core.t)
             self._status_next = now + STATUS_PERIOD
         self._status_sig = sig
         msg = SimStatus()
