@@ -1,53 +1,44 @@
 #!/usr/bin/env python3
-"""Minimal demo: load the panda into MuJoCo through the model module and hold it.
+"""Demo: the seeds' joint step response under computed-torque control, with every node.
 
-Gravity compensation plus critically damped joint PD from a small offset; prints a
-short table.
+A thin wrapper of ``scripts/launch.py``: starts the sim, the trajectory generator and the
+five controllers as separate processes, runs the ``joint_step`` scenario with the
+computed-torque controller active (hold 1 s, step joints 1, 4, 7 by 0.2 rad, hold, step
+back), then prints the results table and writes plots and a recording into
+``runs/<timestamp>_joint_step/``. Arguments are passed on to the launcher and override
+the demo's defaults, e.g.::
+
+    ./scripts/run_demo.sh --scenario tour --lockstep
+    ./scripts/run_demo.sh --controller joint_pid_controller --one-process
+
+See ``scripts/launch.py --help`` and docs/launcher.md.
 """
 
-import argparse
+import os
 import sys
-import time
 
-import mujoco
-import numpy as np
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from robot_control_py.model import build_mujoco, Dynamics, load_robot, robot_names
+import launch  # noqa: E402
+
+DEFAULTS = {'--scenario': 'joint_step', '--controller': 'computed_torque_controller'}
+
+
+def demo_args(argv):
+    """The demo's defaults followed by the user's arguments (the user's win)."""
+    given = {a.split('=', 1)[0] for a in argv}
+    out = []
+    for flag, value in DEFAULTS.items():
+        if flag not in given and not (flag == '--controller' and '--scenario' in given):
+            out += [flag, value]
+    return out + list(argv)
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument('--robot', default='panda', choices=robot_names())
-    parser.add_argument('--duration', type=float, default=2.0, help='sim time, s')
-    args = parser.parse_args(argv)
-    robot = load_robot(args.robot)
-    model = build_mujoco(robot)
-    data = mujoco.MjData(model)
-    dyn = Dynamics(robot)
-    q_goal = robot.home
-    data.qpos[:] = q_goal + 0.1
-    # Independent-joint gains for critical damping at 10 rad/s on each joint's own
-    # inertia (seed 001: kp = w^2 J, kd = 2 w J); a fixed kd would be unstable at 1 kHz
-    # on the light wrist joints.
-    inertia = np.diag(dyn.mass(q_goal))
-    w = 10.0
-    kp, kd = w ** 2 * inertia, 2.0 * w * inertia
-    steps = int(round(args.duration / model.opt.timestep))
-    print(f'{robot.name}: {robot.n} joints, timestep {model.opt.timestep * 1e3:.1f} ms, '
-          f'{steps} steps, PD + gravity compensation (w = 10 rad/s) from a 0.1 rad offset')
-    print(f'{"t [s]":>6} {"|e| [rad]":>10} {"max |tau| [N m]":>16}')
-    wall = time.perf_counter()
-    for k in range(steps + 1):
-        q, dq = data.qpos.copy(), data.qvel.copy()
-        tau = kp * (q_goal - q) - kd * dq + dyn.gravity(q)
-        data.ctrl[:] = np.clip(tau, -robot.effort_limit, robot.effort_limit)
-        if k % (steps // 5) == 0:
-            print(f'{data.time:6.2f} {np.linalg.norm(q_goal - q):10.5f} '
-                  f'{np.abs(data.ctrl).max():16.3f}')
-        mujoco.mj_step(model, data)
-    wall = time.perf_counter() - wall
-    print(f'{steps / wall:,.0f} steps/s ({args.duration / wall:.1f}x real time)')
-    return 0
+    argv = sys.argv[1:] if argv is None else argv
+    if '-h' in argv or '--help' in argv:
+        print(__doc__)
+    return launch.main(demo_args(argv))
 
 
 if __name__ == '__main__':

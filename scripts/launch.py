@@ -148,6 +148,9 @@ def parser():
                            'as fast as the loop runs')
     mode.add_argument('--real-time', action='store_true', help='sim paced at real time '
                       '(default)')
+    p.add_argument('--executor', choices=('single', 'multi'), default='single',
+                   help='rclpy executor of this process (with --one-process: of every node): '
+                        'single (default, measured faster here) or multi (MultiThreaded)')
     p.add_argument('--run-dir', help='output folder (default runs/<timestamp>_<scenario>)')
     p.add_argument('--no-plots', action='store_true', help='do not write PNG plots')
     p.add_argument('--no-record', action='store_true', help='do not write recording.mcap')
@@ -693,6 +696,14 @@ class Run:
         self.progress.end()
 
 
+def make_executor(kind, context):
+    """The executor that spins the launcher's node (and every node with --one-process)."""
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    if kind == 'multi':
+        return MultiThreadedExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
 def _spin(executor, stop):
     from rclpy.executors import ExternalShutdownException
     try:
@@ -744,7 +755,6 @@ def execute(args, plan, run_dir, out=sys.stdout):
     """Run the plan; return the exit status."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from robot_control_py.recording import McapRecording, RunLog
 
@@ -784,7 +794,7 @@ def execute(args, plan, run_dir, out=sys.stdout):
                                            'robot': plan.robot,
                                            'controllers': ','.join(plan.controllers),
                                            'lockstep': args.lockstep})
-        executor = SingleThreadedExecutor(context=ctx)
+        executor = make_executor(args.executor, ctx)
         conductor = Conductor(ctx, log, recording)
         executor.add_node(conductor.node)
         if args.one_process:
