@@ -204,8 +204,8 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self):
-        S, B, I, DA = (ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL,
-                       ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE_ARRAY)
+        S, B, INT, DA = (ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL,
+                         ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE_ARRAY)
         decl = [
             ('robot', 'panda', _desc('robot model (fixed at start-up)', S,
                                      ' | '.join(robot_names()), read_only=True)),
@@ -236,7 +236,7 @@ class SimNode(Node):
                 'start configuration, rad, sim joint order (empty = home)', DA)),
             ('publish_clock', True, _desc('publish sim time on /clock', B)),
             ('clock_divider', 1, ParameterDescriptor(
-                description='publish /clock every N control periods', type=I,
+                description='publish /clock every N control periods', type=INT,
                 integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)])),
             ('active_controller', '', _desc(
                 "controller whose commands are applied; '' = none, '*' = any sender", S)),
