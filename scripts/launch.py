@@ -133,6 +133,7 @@ def parser():
                'chalkboard, impedance_push, tour (or a path to a scenario YAML file)')
     p.add_argument('--scenario', default='joint_step',
                    help='name of a shipped scenario or path to a YAML file (default joint_step)')
+    p.add_argument('--list', action='store_true', help='list the shipped scenarios and exit')
     p.add_argument('--robot', choices=robot_names(), help="default: the scenario's robot")
     p.add_argument('--controller',
                    help="controller to run (default: the scenario's); a comma-separated list "
@@ -168,6 +169,17 @@ def parser():
     p.add_argument('--stall-timeout', type=float, default=20.0,
                    help='fail when sim time does not advance for this many s (default 20)')
     return p
+
+
+def scenario_list():
+    """Text listing of the shipped scenarios: name, kind, controllers, description."""
+    from robot_control_py.trajectory.scenario import list_scenarios, load_scenario
+    lines = []
+    for path in list_scenarios():
+        sc = load_scenario(path)
+        lines.append(f'{sc.name:18s} {sc.kind:5s} {sc.robot:6s} {",".join(sc.controller)}\n'
+                     f'{"":18s} {sc.description}\n')
+    return ''.join(lines)
 
 
 def make_plan(args):
@@ -873,6 +885,9 @@ def execute(args, plan, run_dir, out=sys.stdout):
 def main(argv=None, out=sys.stdout):
     """Command-line entry point; returns the exit status."""
     args = parser().parse_args(argv)
+    if args.list:
+        out.write(scenario_list())
+        return EXIT_OK
     try:
         plan = make_plan(args)
     except LaunchError as err:
