@@ -86,7 +86,7 @@ def _trajectory(points, joints=JOINTS, order=None):
 class Rig:
     """The generator node plus a test node: /clock, /joint_states, goals, recorders."""
 
-    def __init__(self, executor, sim_time=True, state=None, **params):
+    def __init__(self, executor, sim_time=True, state=None, drive_clock=True, **params):
         self.ex = executor
         ctx = executor.context
         overrides = [Parameter('use_sim_time', value=sim_time), Parameter('rate', value=RATE)]
@@ -111,7 +111,7 @@ class Rig:
                                                 for c in self.clients.values()))
         assert spin_until(executor, self._matched)
         self.ns = START_NS
-        if sim_time:
+        if sim_time and drive_clock:
             self.set_clock(self.ns)
         if state is not None:
             self.send_state(state)
@@ -763,6 +763,31 @@ def test_another_robot_without_acceleration_limits(executor):
     # Trapezoids need acceleration limits, which this robot does not have.
     res = rig.joint_goal(msg, 'trapezoidal')
     assert not res.accepted and 'acceleration limits' in res.message
+
+
+def test_with_the_real_sim_it_streams_in_sim_time_from_the_sim_state(executor):
+    sim_node = pytest.importorskip('robot_sim_py.sim_node')
+    sim = sim_node.SimNode(context=executor.context, parameter_overrides=[
+        Parameter('robot', value='panda'), Parameter('lockstep', value=False)])
+    executor.add_node(sim)
+    rig = Rig(executor, drive_clock=False)         # the sim publishes /clock
+    states, clocks = [], []
+    rig.node.create_subscription(JointState, names.JOINT_STATES, states.append, 10)
+    rig.node.create_subscription(Clock, names.CLOCK, lambda m: clocks.append(_sec(m.clock)), 10)
+    assert spin_until(executor, lambda: len(rig.joint) >= 20, timeout=20.0)
+    stamps = [_sec(m.header.stamp) for m in rig.joint]
+    assert np.all(np.diff(stamps) > 0.0)
+    # Sim time: on the sim's 1 ms step grid, and the seconds the sim has run (not 1.8e9).
+    assert 0.0 < stamps[0] and stamps[-1] < 1e3
+    np.testing.assert_allclose(np.round(np.array(stamps) * 1e3), np.array(stamps) * 1e3,
+                               atol=1e-6)
+    assert spin_until(executor, lambda: clocks and max(clocks) >= stamps[-1])
+    # It holds the first state the sim published (the sim's own hold keeps it near).
+    first = np.array(rig.joint[0].points[0].positions)
+    for m in rig.joint:
+        np.testing.assert_array_equal(m.points[0].positions, first)
+    np.testing.assert_allclose(first, HOME, atol=1e-3)
+    np.testing.assert_allclose(states[-1].position, first, atol=1e-3)
 
 
 # ---------------------------------------------------------------- the executable
