@@ -401,3 +401,54 @@ def test_control_rate_hold_stale_reference_and_saturation_metric(ros_context):
         assert last.saturation_fraction == pytest.approx(at_limit / last.cycles, rel=1e-12)
     finally:
         system.close()
+
+
+def test_a_takeover_that_crosses_the_activation_leaves_the_node_inactive(ros_context):
+    """The sim switches to us, then at once to another controller, then answers us.
+
+    Whichever arrives first at the node, the answer or the announcements, it must end up
+    not commanding, with ``active`` false (a stand-in sim provides the service).
+    """
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from robot_interfaces_msgs.msg import SimStatus
+    from robot_interfaces_msgs.srv import SwitchController
+    from std_msgs.msg import String
+
+    ex = EventsExecutor(context=ros_context)
+    fake = rclpy.create_node('fake_sim', context=ros_context)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    announce = fake.create_publisher(String, names.ACTIVE_CONTROLLER, latched)
+
+    status = fake.create_publisher(SimStatus, names.SIM_STATUS, 10)
+
+    def on_activate(request, response):
+        # what the sim does on a switch (announce, forced status), done twice in a row;
+        # the latched topic may deliver only the newest sample, /sim/status keeps both
+        for name in (request.controller, 'someone_else'):
+            announce.publish(String(data=name))
+            status.publish(SimStatus(active_controller=name))
+        response.success = True
+        response.previous_controller = ''
+        return response
+
+    fake.create_service(SwitchController, names.SRV_ACTIVATE, on_activate)
+    node = JointPidController(context=ros_context)
+    for n in (fake, node):
+        ex.add_node(n)
+    try:
+        assert node.set_parameters([Parameter('active', value=True)])[0].successful
+        deadline = time.monotonic() + 10.0
+        answered = False
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+            answered = answered or not node._activation_pending
+            if answered and not node.get_parameter('active').value:
+                break
+        assert answered
+        assert node.get_parameter('active').value is False
+        assert not node.commanding
+    finally:
+        for n in (fake, node):
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()

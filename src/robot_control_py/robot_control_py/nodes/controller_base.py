@@ -24,7 +24,8 @@ A controller node is a thin rclpy wrapper around one pure control law
   (integrators zeroed) and the set-point is handed over: until a reference arrives after the
   activation the node holds the measured configuration, so the first command is what the law
   demands at zero position error (bumpless). When the sim announces another controller on
-  ``names.ACTIVE_CONTROLLER`` the node sets its own ``active`` to false and stops commanding.
+  ``names.ACTIVE_CONTROLLER`` (or ``names.SIM_STATUS``) the node sets its own ``active`` to
+  false and stops commanding.
   A refusal or a missing sim sets ``active`` back to false and logs why.
 
 Subclasses declare their law parameters in ``declare_law_parameters`` (with
@@ -56,7 +57,7 @@ from robot_control_py.laws.base import JointReference, RobotState, TaskReference
 from robot_control_py.metrics import RunningMetrics
 from robot_control_py.model import Dynamics, load_robot, robot_names
 from robot_control_py.nodes.params import ParameterTable
-from robot_interfaces_msgs.msg import ControllerState, JointCommand
+from robot_interfaces_msgs.msg import ControllerState, JointCommand, SimStatus
 from robot_interfaces_msgs.msg import TaskReference as TaskReferenceMsg
 from robot_interfaces_msgs.srv import SwitchController
 
@@ -346,6 +347,8 @@ class ControllerNode(Node):
         self._activation_deadline = None
         self._activation_future = None
         self._service_deadline = None   # waiting for the sim's service to appear
+        self._seen_me = {'announce': False, 'status': False}   # the sim named us since
+        self._taken_over = None         # another controller announced while ours was pending
         self._deactivate_reason = None
         self._state_msg = None          # last JointState (kept raw while inactive)
         self._state = None              # last converted RobotState
@@ -400,6 +403,7 @@ class ControllerNode(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(String, names.ACTIVE_CONTROLLER, self._on_active_controller,
                                  latched)
+        self.create_subscription(SimStatus, names.SIM_STATUS, self._on_sim_status, 10)
         self._cmd_pub = self.create_publisher(JointCommand, names.JOINT_COMMANDS, 10)
         self._state_pub = self.create_publisher(ControllerState, names.CONTROLLER_STATE, 10)
         self._activate_client = self.create_client(SwitchController, names.SRV_ACTIVATE)
@@ -424,6 +428,8 @@ class ControllerNode(Node):
         """
         timeout = self.get_parameter('activation_timeout').value
         self._activation_pending = True
+        self._seen_me = {'announce': False, 'status': False}
+        self._taken_over = None
         self._activation_deadline = time.monotonic() + timeout
         if not self._activate_client.service_is_ready():
             self._service_deadline = self._activation_deadline
@@ -459,6 +465,11 @@ class ControllerNode(Node):
                 'the sim activated this controller but active was set to false meanwhile; '
                 'not commanding (the sim will hold the robot)')
             return
+        taken, self._taken_over = self._taken_over, None
+        if taken is not None:
+            self.get_logger().info(f"'{taken}' took over before the activation completed")
+            self._deactivate_reason = f"'{taken}' is now active"
+            return
         with self._lock:
             self.commanding = True
             self._need_reset = True
@@ -487,13 +498,31 @@ class ControllerNode(Node):
             self.get_logger().info(f'stopped commanding: {why}')
 
     def _on_active_controller(self, msg):
-        if msg.data == self.get_name():
+        self._on_announcement(msg.data, 'announce')
+
+    def _on_sim_status(self, msg):
+        self._on_announcement(msg.active_controller, 'status')
+
+    def _on_announcement(self, name, channel):
+        """Follow the sim's active controller (``/active_controller`` and ``/sim/status``).
+
+        The sim announces a switch on both, in order, before it answers the request. A name
+        other than ours counts as a takeover only after that channel has named us since our
+        request: earlier messages may still be in flight from before our switch (and the
+        latched topic keeps only the newest sample, so ``/sim/status`` settles the order).
+        """
+        me = self.get_name()
+        if name == me:
+            self._seen_me[channel] = True
+            return
+        if not self._seen_me[channel]:
+            return
+        if self._activation_pending and not self.commanding:
+            self._taken_over = name or 'none'      # decided when the answer arrives
             return
         if self.commanding or self.get_parameter('active').value:
-            if self._activation_pending and not self.commanding:
-                # An announcement that crossed our own request: the answer decides.
-                return
-            self._stop_commanding(f"'{msg.data or 'none'}' is now active")
+            self._stop_commanding(f"'{name or 'none'}' is now active")
+            self._seen_me = {'announce': False, 'status': False}
             self.set_parameters([Parameter('active', value=False)])
 
     def _on_housekeeping(self):
