@@ -423,6 +423,7 @@ class Conductor:
         self.log = log
         self.recorder = Recorder(self.node, recording, log, discovery_period=0.25)
         self.progress = float('nan')
+        self.t_request = float('nan')
         self._clients = {}
 
     def client(self, srv_type, name):
@@ -469,10 +470,18 @@ class Conductor:
         self.set_parameters(controller, {'active': True}, check=check)
         self.log.add_event(f'activate {controller}')
 
-    def load_scenario(self, scenario, check=None):
+    def load_scenario(self, scenario, check=None, retry_for=10.0):
+        """Start the scenario; retry a refusal for ``retry_for`` s (the generator refuses
+        until it has received /clock and /joint_states, which may come after discovery)."""
         from robot_interfaces_msgs.srv import LoadScenario
-        resp = self.call(LoadScenario, names.SRV_LOAD_SCENARIO,
-                         LoadScenario.Request(scenario=scenario), 30.0, check)
+        deadline = time.monotonic() + retry_for
+        while True:
+            self.t_request = self.log.sim_time
+            resp = self.call(LoadScenario, names.SRV_LOAD_SCENARIO,
+                             LoadScenario.Request(scenario=scenario), 30.0, check)
+            if resp.accepted or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
         if not resp.accepted:
             raise LaunchError(f'the trajectory generator refused the scenario: {resp.message}')
         self.log.add_event(f'scenario started ({resp.duration:.3f} s)')
@@ -663,8 +672,8 @@ class Run:
         conductor.activate(plan.controllers[0], check=self.check)
         self.wait_active(log, plan.controllers[0])
         self.wait_for_clock(log)
-        self.t_start = log.sim_time
         conductor.load_scenario(plan.scenario.path, check=self.check)
+        self.t_start = conductor.t_request      # sim time when the accepted request left
         self.say(f'scenario {plan.scenario.name} ({plan.scenario.kind}): {plan.duration:.2f} s'
                  f', {" -> ".join(plan.controllers)}'
                  f'{", lockstep" if self.args.lockstep else ""}')
@@ -737,7 +746,7 @@ def finish(run, log, recording, kinematics, effort_limit, out=sys.stdout):
                            windows)
     table = res.format_table(results) if results else (
         'no controller was active long enough to measure anything\n')
-    notes = res.notes(results, plan.scenario.kind)
+    notes = res.notes(results, plan.scenario.kind) if results else []
     mode = ('one process' if run.args.one_process else 'separate processes') + (
         ', lockstep' if run.args.lockstep else ', real time')
     title = (f'{plan.scenario.name} on {plan.robot}, {mode}, {t1 - t0:.2f} s of sim time'
