@@ -19,6 +19,11 @@ There is no inverse kinematics: during a task goal /joint_reference is not
 published (joint-space controllers keep their last reference and do their own
 hand-over from the measured state when they are activated).
 
+The default ``rate`` is 500 Hz: the controllers run on /joint_states at 1 kHz and
+use the latest reference, so a set-point is at most 2 ms old, for half the CPU of
+a 1 kHz stream on a shared 2-core machine (a tick takes about 20 us, 100 us with
+the forward-kinematics task reference).
+
 Time is the node clock (``use_sim_time`` makes it follow /clock): set-points are
 sampled at the stamp they carry, the timer runs in that time (a paused sim
 pauses the stream), and a clock that jumps back (sim reset) drops the goal and
@@ -380,7 +385,7 @@ class TrajectoryGenerator(Node):
                                         task_limits=self.task_limits)
                           for kind in ('joint', 'task')}
         self._active = None             # 'joint' | 'task' once the first state is known
-        self._goal = None               # (kind, description) of the current goal
+        self._goal = None               # description of the current goal; None: idle hold
         self._measured = None           # (q, dq), model order
         self._state_index = None        # (names tuple, index array) cache
         self._last_t = None
