@@ -272,8 +272,11 @@ class HybridMotionForce(_ForceServo):
             if np.linalg.matrix_rank(A) != A.shape[0]:
                 raise ValueError('constraint rows must be linearly independent')
             self.constraint = A
+            self._S_fixed = A.T @ np.linalg.solve(A @ A.T, A)
         self.A = np.zeros((0, self.m))
         self.P = np.eye(self.m)
+        self._axes_key = None
+        self._S = np.zeros((self.m, self.m))
 
     def _reset_integrators(self):
         super()._reset_integrators()
@@ -283,7 +286,15 @@ class HybridMotionForce(_ForceServo):
         d = self.dyn
         m = self.m
         p_d, R_d, twist, accel, F_d, axes = ref
-        A = self.constraint if self.constraint is not None else constraint_from_axes(axes, m)
+        if self.constraint is not None:
+            A, S = self.constraint, self._S_fixed
+        else:
+            key = axes.tobytes()
+            if key != self._axes_key:           # the selection changed: rebuild A and S
+                self.A = constraint_from_axes(axes, m)
+                self._S = self.A.T @ self.A     # orthonormal rows: S = A^T A
+                self._axes_key = key
+            A, S = self.A, self._S
         self.A = A
         P = projection_matrix(A, d.lambda_inv)
         self.P = P
@@ -294,11 +305,7 @@ class HybridMotionForce(_ForceServo):
         if self.ki.any():
             self.e_int = np.clip(self.e_int + e * dt, -self.motion_i_max, self.motion_i_max)
             a += self.ki * self.e_int
-        # Force servo, integrating in the constrained directions only.
-        if A.shape[0]:
-            S = A.T @ np.linalg.solve(A @ A.T, A)
-        else:
-            S = np.zeros((m, m))
+        # Force servo, in the constrained directions only.
         F_f = self.force_command(dt, F_d[:m], wrench[:m], S)
         lam = d.Lambda
         F = P @ (lam @ a) + (F_f - P @ F_f) - lam @ d.jdot_dq

@@ -31,8 +31,6 @@ LAMBDA_EPS = 1e-2
 #: smallest singular value at home is 0.22, the UR5's 0.22.
 PINV_EPS = 2.5e-3
 
-_DIAG3 = (np.arange(3), np.arange(3))
-
 
 # ---------------------------------------------------------------- errors on SO(3) / SE(3)
 
@@ -226,14 +224,29 @@ def check_rotation(R, what='rotation', tol=1e-6):
         raise ValueError(f'{what} must be a 3x3 rotation matrix') from None
     if R.shape != (3, 3) or not math.isfinite(R.sum()):
         raise ValueError(f'{what} must be a finite 3x3 rotation matrix, got shape {R.shape}')
-    G = R @ R.T
-    G[_DIAG3] -= 1.0
-    det = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
-           - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
-           + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
-    if np.abs(G).max() > tol or det < 0.0:
-        raise ValueError(f'{what} is not a rotation matrix (R R^T != I or det < 0)')
+    _check_orthonormal(R, what, tol)
     return R
+
+
+def _check_orthonormal(R, what, tol):
+    # Plain float arithmetic on the 9 entries: cheaper than numpy for a 3x3.
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R.tolist()
+    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
+    gram = (a0 * a0 + a1 * a1 + a2 * a2 - 1.0, b0 * b0 + b1 * b1 + b2 * b2 - 1.0,
+            c0 * c0 + c1 * c1 + c2 * c2 - 1.0, a0 * b0 + a1 * b1 + a2 * b2,
+            a0 * c0 + a1 * c1 + a2 * c2, b0 * c0 + b1 * c1 + b2 * c2)
+    if det < 0.0 or max(abs(x) for x in gram) > tol:
+        raise ValueError(f'{what} is not a rotation matrix (R R^T != I or det < 0)')
+
+
+def _vector_field(obj, name, size):
+    try:
+        v = np.asarray(getattr(obj, name, None), dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f'reference.{name} must be a numeric vector of length {size}') from None
+    if v.shape != (size,):
+        raise ValueError(f'reference.{name} must have shape ({size},), got {v.shape}')
+    return v
 
 
 def check_task_reference(ref):
@@ -251,15 +264,30 @@ def check_task_reference(ref):
     ValueError
         On a wrong size, a non-finite value or a non-rotation matrix.
     """
-    p = as_vector(getattr(ref, 'position', None), 3, 'reference.position')
-    R = check_rotation(getattr(ref, 'rotation', None), 'reference.rotation')
-    twist = as_vector(getattr(ref, 'twist', None), 6, 'reference.twist')
-    accel = as_vector(getattr(ref, 'accel', None), 6, 'reference.accel')
-    wrench = as_vector(getattr(ref, 'wrench', None), 6, 'reference.wrench')
-    axes = np.asarray(getattr(ref, 'motion_axes', np.ones(6, dtype=bool)))
+    p = _vector_field(ref, 'position', 3)
+    try:
+        R = np.asarray(getattr(ref, 'rotation', None), dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError('reference.rotation must be a 3x3 rotation matrix') from None
+    if R.shape != (3, 3):
+        raise ValueError(f'reference.rotation must have shape (3, 3), got {R.shape}')
+    twist = _vector_field(ref, 'twist', 6)
+    accel = _vector_field(ref, 'accel', 6)
+    wrench = _vector_field(ref, 'wrench', 6)
+    # One finiteness check for all fields; find the culprit only when it fails.
+    if not math.isfinite(np.concatenate((p, R.ravel(), twist, accel, wrench)).sum()):
+        for name, v in (('position', p), ('rotation', R), ('twist', twist), ('accel', accel),
+                        ('wrench', wrench)):
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f'reference.{name} must be finite, got {v}')
+        raise ValueError('reference values are too large')
+    _check_orthonormal(R, 'reference.rotation', 1e-6)
+    axes = np.asarray(getattr(ref, 'motion_axes', None))
     if axes.shape != (6,):
         raise ValueError(f'reference.motion_axes must have shape (6,), got {axes.shape}')
-    return p, R, twist, accel, wrench, axes.astype(bool)
+    if axes.dtype != bool:
+        axes = axes.astype(bool)
+    return p, R, twist, accel, wrench, axes
 
 
 def check_wrench(wrench, required=False):
@@ -342,28 +370,35 @@ class TaskDynamics:
         self.lambda_eps = float(lambda_eps)
         self.damping = np.asarray(robot.damping, dtype=float).copy()
         n, m = self.n, self.m
+        data = self.data
         self.q = np.zeros(n)
         self.dq = np.zeros(n)
-        self.M = np.zeros((n, n))
-        self.Minv = np.zeros((n, n))
-        self.h = np.zeros(n)
-        self.g = np.zeros(n)
+        # Views of Pinocchio's workspace: refreshed in place by every update.
+        self.M = data.M
+        self.h = data.nle
+        self.g = data.g
+        oMf = data.oMf[self.ee]
+        self.p = oMf.translation
+        self.R = oMf.rotation
         self.friction = np.zeros(n)
-        self.p = np.zeros(3)
-        self.R = np.eye(3)
         self.J6 = np.zeros((6, n))
         self.J = self.J6[:m]
         self.jdot_dq = np.zeros(m)
         self.twist = np.zeros(6)
         self._lam = np.zeros((m, m))
         self._lam_inv = np.zeros((m, m))
+        self._JMinv = np.zeros((m, n))
         self._jbar = None
         self._fresh = False
+        self._have_minv = False
         self._have_lambda = False
         self.lambda_damped = False
 
     def update(self, q, dq):
         """Evaluate the model at ``(q, dq)`` (one Pinocchio pass; call once per cycle).
+
+        ``M``, ``h``, ``g``, ``p`` and ``R`` are views of the Pinocchio workspace and change
+        with the next ``update``; ``M^-1``, ``Lambda`` and ``Jbar`` are computed on first use.
 
         Parameters
         ----------
@@ -378,25 +413,30 @@ class TaskDynamics:
         model, data = self.model, self.data
         self.q[:] = q
         self.dq[:] = dq
-        pin.computeAllTerms(model, data, self.q, self.dq)     # M (full), nle, J, v, a(ddq=0)
+        pin.computeAllTerms(model, data, self.q, self.dq)     # M (full), nle, g, J, v, a(ddq=0)
         pin.updateFramePlacements(model, data)
-        self.M[:] = data.M
-        self.Minv[:] = pin.computeMinverse(model, data, self.q)
-        self.h[:] = data.nle
-        self.g[:] = data.g
         np.multiply(self.damping, self.dq, out=self.friction)
-        oMf = data.oMf[self.ee]
-        self.p[:] = oMf.translation
-        self.R[:] = oMf.rotation
-        self.J6[:] = pin.getFrameJacobian(model, data, self.ee, pin.LOCAL_WORLD_ALIGNED)
+        J6 = pin.getFrameJacobian(model, data, self.ee, pin.LOCAL_WORLD_ALIGNED)
+        self.J6 = J6
+        self.J = J6 if self.m == 6 else J6[:self.m]
         acc = pin.getFrameClassicalAcceleration(model, data, self.ee,
                                                 pin.LOCAL_WORLD_ALIGNED).vector
-        self.jdot_dq[:] = acc[:self.m]
-        np.dot(self.J6, self.dq, out=self.twist)
+        self.jdot_dq = acc if self.m == 6 else acc[:self.m]
+        self.twist = J6 @ self.dq
+        self._have_minv = False
         self._have_lambda = False
         self._jbar = None
         self._fresh = True
         return self
+
+    @property
+    def Minv(self):
+        """Inverse joint-space inertia ``M^-1``, shape (n, n) (Pinocchio's ABA-based inverse)."""
+        self._need()
+        if not self._have_minv:
+            pin.computeMinverse(self.model, self.data, self.q)
+            self._have_minv = True
+        return self.data.Minv
 
     def _need(self):
         if not self._fresh:
@@ -424,12 +464,18 @@ class TaskDynamics:
         return self._lam
 
     def _compute_lambda(self):
-        JMinv = self.J @ self.Minv
-        self._JMinv = JMinv
-        np.dot(JMinv, self.J.T, out=self._lam_inv)
-        _, self.lambda_damped = damped_inverse_psd(self._lam_inv, self.lambda_eps,
-                                                   out=self._lam)
+        self._JMinv = JMinv = self.J @ self.Minv
+        self._lam_inv = JMinv @ self.J.T
+        self._lam, self.lambda_damped = damped_inverse_psd(self._lam_inv, self.lambda_eps)
         self._have_lambda = True
+
+    @property
+    def JMinv(self):
+        """``J M^-1``, shape (m, n) (computed with ``Lambda``)."""
+        self._need()
+        if not self._have_lambda:
+            self._compute_lambda()
+        return self._JMinv
 
     @property
     def Jbar(self):

@@ -359,19 +359,24 @@ class OperationalSpace(_TaskServo):
     **options
         See ``TaskLaw`` (posture gains, ``projection``, ``friction``, ``lambda_eps``).
 
-    Attributes
-    ----------
-    force : ndarray, shape (m,)
-        Last task wrench ``F = Lambda (a_x - Jdot dq)`` (N, N m).
+    Notes
+    -----
+    One cycle evaluates ``J^T Lambda (a_x - Jdot dq - J M^-1 tau_0) + tau_0 + h + b dq``
+    (``= J^T F + N^T tau_0 + h + b dq``), which needs no explicit ``Jbar``.
     """
-
-    def __init__(self, robot, kp=None, kd=None, **options):
-        super().__init__(robot, kp, kd, **options)
-        self.force = np.zeros(self.m)
 
     def _compute(self, dt, ref, wrench):
         d = self.dyn
         a = self.task_acceleration(dt, ref)
-        self.force = d.Lambda @ (a - d.jdot_dq)
-        return (d.J.T @ self.force + self.bias() + self.posture_torque()
-                + self._wrench_torque(wrench))
+        lam = d.Lambda
+        if self.n > self.m and self.projection == 'dynamic':
+            tau0 = d.M @ self.posture_acceleration()
+            tau = d.J.T @ (lam @ (a - d.jdot_dq - d.JMinv @ tau0)) + tau0
+        else:
+            tau = d.J.T @ (lam @ (a - d.jdot_dq)) + self.posture_torque()
+        tau += d.h
+        if self.friction:
+            tau += d.friction
+        if self.wrench_feedforward and wrench is not None:
+            tau += d.J.T @ wrench[:self.m]
+        return tau
