@@ -336,6 +336,27 @@ def test_hybrid_law_pushes_with_the_set_force_on_a_rigid_constraint(panda):
     assert xdd[2] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_hybrid_integrators_only_act_in_their_own_directions(panda):
+    """A motion error along the force axis and a measured wrench along a motion axis
+    (friction, say) must wind up neither integrator."""
+    dyn = Dynamics(panda)
+    law = HybridMotionForce(panda, ki=5.0, k_fi=10.0)
+    st = RobotState(0.0, panda.home, np.zeros(7))
+    pose = dyn.ee_pose(panda.home)
+    ref = TaskReference(position=pose.translation + [0.0, 0.0, 0.02], rotation=pose.rotation,
+                        wrench=np.array([0.0, 0.0, -10.0, 0.0, 0.0, 0.0]),
+                        motion_axes=np.array([1, 1, 0, 1, 1, 1], bool))
+    measured = np.array([3.0, -2.0, -10.0, 0.1, 0.0, 0.0])    # tangential load, F_z = F_d
+    law.reset(st)
+    for k in range(10):
+        law.update(0.01 * k, st, ref, measured)
+    np.testing.assert_allclose(law.e_int, 0.0, atol=1e-15)
+    np.testing.assert_allclose(law.f_int, 0.0, atol=1e-15)
+    measured[2] = -8.0                                         # now a normal-force error
+    law.update(0.1, st, ref, measured)
+    np.testing.assert_allclose(law.f_int, [0, 0, -2.0 * 0.01, 0, 0, 0], atol=1e-15)
+
+
 def test_force_control_is_gravity_plus_jacobian_transpose_force(panda):
     """MR 11.5: tau = g + J^T (F_d + K_fp F_e + K_fi int F_e - K_damp V)."""
     dyn = Dynamics(panda)

@@ -303,7 +303,9 @@ class HybridMotionForce(_ForceServo):
         self.error = e
         a = accel[:m] + self.kd * (twist[:m] - d.task_twist()) + self.kp * e
         if self.ki.any():
-            self.e_int = np.clip(self.e_int + e * dt, -self.motion_i_max, self.motion_i_max)
+            # Integrate the motion directions only (no windup against the constraint).
+            e_int = self.e_int + (e - S @ e) * dt
+            self.e_int = np.clip(e_int - S @ e_int, -self.motion_i_max, self.motion_i_max)
             a += self.ki * self.e_int
         # Force servo, in the constrained directions only.
         F_f = self.force_command(dt, F_d[:m], wrench[:m], S)
