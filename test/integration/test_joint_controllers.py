@@ -452,3 +452,14 @@ def test_a_takeover_that_crosses_the_activation_leaves_the_node_inactive(ros_con
             ex.remove_node(n)
             n.destroy_node()
         ex.shutdown()
+
+
+def test_active_true_at_start_up_takes_control_once_the_sim_is_there(ros_context):
+    system = System(ros_context, pid_params=[Parameter('active', value=True)])
+    try:
+        assert system.spin_until(lambda: system.pid.commanding, timeout=10.0)
+        system.run_for(0.01)
+        assert system.sim._active == names.JOINT_PID
+        assert system.commands and system.commands[-1].controller == names.JOINT_PID
+    finally:
+        system.close()

@@ -388,7 +388,9 @@ class ControllerNode(Node):
                                       else list(self.joint_names))
 
     def _create_interfaces(self):
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, 10)
+        # Depth 1: after a stall the node answers the newest state, never a backlog of old
+        # ones (a command computed from a stale state is worse than none).
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, 1)
         if self.REFERENCE == 'task':
             self.create_subscription(TaskReferenceMsg, names.TASK_REFERENCE,
                                      self._on_task_reference, 10)
@@ -1067,6 +1069,11 @@ def run(node_class, args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT shuts the context down under a spinning executor; rclpy then sometimes
+        # raises RCLError ('context is not valid') instead: a normal exit, not a crash.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
