@@ -275,11 +275,14 @@ class Dynamics:
         self.n = robot.n
         self.ee = robot.ee_frame_id
         self._damping = robot.damping.copy()
+        self._lower = np.tril_indices(self.n, -1)
 
     def mass(self, q):
         """Joint-space mass matrix M(q), shape (n, n), kg m^2."""
-        M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(self.model, self.data, q).copy()
+        # crba fills the upper triangle only.
+        M[self._lower] = M.T[self._lower]
+        return M
 
     def nle(self, q, dq):
         """Coriolis, centrifugal and gravity torques h(q, dq) = C dq + g, shape (n,)."""
