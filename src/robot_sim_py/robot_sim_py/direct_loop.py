@@ -75,12 +75,23 @@ def needs_wrench(law):
         return bool(flag)
     if getattr(law, 'wrench_feedforward', False):
         return True
-    try:
-        from robot_control_py.laws.force import ForceControl, HybridMotionForce
-        from robot_control_py.laws.impedance import CartesianImpedance
-    except ImportError:           # the task-space laws are not installed
-        return False
-    return isinstance(law, (ForceControl, HybridMotionForce, CartesianImpedance))
+    return isinstance(law, _wrench_laws())
+
+
+_WRENCH_LAWS = None
+
+
+def _wrench_laws():
+    """The law classes that need the measured wrench (imported once)."""
+    global _WRENCH_LAWS
+    if _WRENCH_LAWS is None:
+        try:
+            from robot_control_py.laws.force import ForceControl, HybridMotionForce
+            from robot_control_py.laws.impedance import CartesianImpedance
+            _WRENCH_LAWS = (ForceControl, HybridMotionForce, CartesianImpedance)
+        except ImportError:       # the task-space laws are not installed
+            _WRENCH_LAWS = ()
+    return _WRENCH_LAWS
 
 
 def _reference_row(ref):

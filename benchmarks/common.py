@@ -1,0 +1,481 @@
+"""Shared helpers of the benchmarks: statistics, machine facts, child processes, profiles.
+
+Nothing here asserts anything about time: the benchmarks measure and report, the tests
+(``test/``) check behaviour.
+"""
+
+import collections
+import datetime
+import importlib.metadata
+import os
+import platform
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SOURCES = [os.path.join(ROOT, 'src', p) for p in ('robot_control_py', 'robot_sim_py')]
+for _p in reversed(SOURCES):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+
+# ---------------------------------------------------------------- statistics
+
+def stats(values, scale=1.0):
+    """Median, p1, p99, mean, min, max and count of ``values`` (times ``scale``).
+
+    Parameters
+    ----------
+    values : array_like
+    scale : float
+        Unit conversion applied to every statistic (e.g. 1e-3 for ns -> us).
+
+    Returns
+    -------
+    dict
+        Keys ``median``, ``p1``, ``p99``, ``mean``, ``min``, ``max``, ``n``; NaN when empty.
+    """
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        nan = float('nan')
+        return {'median': nan, 'p1': nan, 'p99': nan, 'mean': nan, 'min': nan, 'max': nan,
+                'n': 0}
+    p1, p50, p99 = np.percentile(v, [1, 50, 99])
+    return {'median': float(p50 * scale), 'p1': float(p1 * scale), 'p99': float(p99 * scale),
+            'mean': float(v.mean() * scale), 'min': float(v.min() * scale),
+            'max': float(v.max() * scale), 'n': int(v.size)}
+
+
+def fmt(x, digits=3):
+    """Compact number for tables ('-' for None/NaN)."""
+    if x is None:
+        return '-'
+    if isinstance(x, bool):
+        return 'yes' if x else 'no'
+    if isinstance(x, (int, np.integer)):
+        return f'{int(x):,}'
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if x != x:
+        return '-'
+    if x == 0:
+        return '0'
+    if abs(x) >= 1000:
+        return f'{x:,.0f}'
+    return f'{x:.{digits}g}'
+
+
+# ---------------------------------------------------------------- machine facts
+
+def _version(*dists):
+    for d in dists:
+        try:
+            return importlib.metadata.version(d)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return None
+
+
+def cpu_model():
+    """CPU model name from /proc/cpuinfo (platform.processor() as a fallback)."""
+    try:
+        with open('/proc/cpuinfo') as f:
+            for line in f:
+                if line.lower().startswith('model name'):
+                    return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or 'unknown'
+
+
+def git_revision():
+    """``<short hash>[+dirty]`` of the checkout, or None."""
+    try:
+        rev = subprocess.run(['git', '-C', ROOT, 'rev-parse', '--short', 'HEAD'],
+                             capture_output=True, text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(['git', '-C', ROOT, 'status', '--porcelain', '-uno'],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return rev + ('+dirty' if dirty else '') if rev else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def machine_facts():
+    """What the numbers depend on: CPU, cores, load, versions, date."""
+    try:
+        affinity = len(os.sched_getaffinity(0))
+    except AttributeError:
+        affinity = os.cpu_count()
+    return {
+        'cpu_model': cpu_model(),
+        'logical_cpus': os.cpu_count(),
+        'usable_cpus': affinity,
+        'load_average_start': [round(x, 2) for x in os.getloadavg()],
+        'kernel': platform.release(),
+        'python': platform.python_version(),
+        'numpy': np.__version__,
+        'pinocchio': _version('pin', 'pinocchio'),
+        'mujoco': _version('mujoco'),
+        'rclpy': _version('ros-jazzy-rclpy', 'rclpy'),
+        'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'),
+        'date': datetime.datetime.now().astimezone().isoformat(timespec='seconds'),
+        'git': git_revision(),
+    }
+
+
+# ---------------------------------------------------------------- ROS environment
+
+def ros_environment(domain_id=None):
+    """Environment for ROS processes: localhost-only discovery and the benchmark's domain.
+
+    Parameters
+    ----------
+    domain_id : int, optional
+        ROS_DOMAIN_ID; default: the environment's, else a random one in 101-200.
+
+    Returns
+    -------
+    env : dict
+    domain_id : int
+    """
+    from robot_control_py.ros_env import localhost_only
+    env = localhost_only(dict(os.environ))
+    if domain_id is None:
+        domain_id = int(env.get('ROS_DOMAIN_ID') or random.SystemRandom().randint(101, 200))
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    if sys.prefix not in prefixes:
+        env['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes + [sys.prefix])
+    return env, domain_id
+
+
+def installed_executable(package, executable):
+    """``<venv>/lib/<package>/<executable>`` (what ``ros2 run`` starts), or raise."""
+    path = os.path.join(sys.prefix, 'lib', package, executable)
+    if not os.access(path, os.X_OK):
+        raise RuntimeError(f'{path} is not installed: run scripts/setup.sh first')
+    return path
+
+
+def stale_installs(modules):
+    """Installed modules that differ from the source tree (scripts/setup.sh refreshes them).
+
+    Parameters
+    ----------
+    modules : iterable of str
+        Paths like 'robot_sim_py/sim_node.py'.
+    """
+    import sysconfig
+    site = sysconfig.get_paths()['purelib']
+    stale = []
+    for rel in modules:
+        pkg = rel.split('/')[0]
+        src = os.path.join(ROOT, 'src', pkg, rel)
+        dst = os.path.join(site, rel)
+        try:
+            with open(src, 'rb') as a, open(dst, 'rb') as b:
+                if a.read() != b.read():
+                    stale.append(rel)
+        except OSError:
+            stale.append(rel)
+    return stale
+
+
+# ---------------------------------------------------------------- child processes
+
+def _die_with_parent():
+    """In the child, before exec: get SIGINT if the benchmark dies (Linux prctl)."""
+    try:
+        import ctypes
+        ctypes.CDLL(None).prctl(1, int(signal.SIGINT))     # PR_SET_PDEATHSIG
+    except Exception:                                      # noqa: B902 - best effort
+        pass
+
+
+class Children:
+    """Processes this benchmark started; ``stop`` ends each one by its PID.
+
+    Each child runs in its own session (a Ctrl-C in the terminal reaches only the
+    benchmark, which then stops them in order) with its output in a log file.
+    """
+
+    def __init__(self, log_dir):
+        self.log_dir = log_dir
+        self.procs = []
+
+    def start(self, name, cmd, env):
+        """Start ``cmd``; return the ``subprocess.Popen``."""
+        log = open(os.path.join(self.log_dir, f'{name}.log'), 'wb')
+        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=_die_with_parent)
+        proc.bench_name, proc.bench_log = name, log
+        self.procs.append(proc)
+        return proc
+
+    def check_alive(self):
+        """Raise RuntimeError with the log tail if a child has exited."""
+        for p in self.procs:
+            if p.poll() is not None:
+                raise RuntimeError(f'{p.bench_name} (pid {p.pid}) exited with {p.returncode}:\n'
+                                   + self.tail(p))
+
+    def tail(self, proc, lines=12):
+        try:
+            with open(os.path.join(self.log_dir, f'{proc.bench_name}.log'), 'rb') as f:
+                text = f.read()[-8000:].decode(errors='replace')
+        except OSError:
+            return ''
+        return '\n'.join(text.splitlines()[-lines:])
+
+    def stop(self, timeout=5.0):
+        """SIGINT each child by PID, then SIGKILL what is left after ``timeout``.
+
+        Returns
+        -------
+        dict
+            name -> exit code.
+        """
+        for p in self.procs:
+            if p.poll() is None:
+                try:
+                    os.kill(p.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout
+        codes = {}
+        for p in self.procs:
+            try:
+                codes[p.bench_name] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                try:
+                    os.kill(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                codes[p.bench_name] = p.wait(timeout=5.0)
+            p.bench_log.close()
+        self.procs = []
+        return codes
+
+
+def cpu_seconds(pid):
+    """User + system CPU time of process ``pid`` (all its threads), s; None if gone."""
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+class CpuMeter:
+    """CPU share (fraction of one core) of some processes over a window."""
+
+    def __init__(self, pids):
+        self.pids = dict(pids)
+        self.t0 = time.monotonic()
+        self.c0 = {k: cpu_seconds(p) for k, p in self.pids.items()}
+
+    def shares(self):
+        dt = time.monotonic() - self.t0
+        out = {}
+        for k, p in self.pids.items():
+            c1 = cpu_seconds(p)
+            if c1 is None or self.c0[k] is None or dt <= 0:
+                out[k] = None
+            else:
+                out[k] = round((c1 - self.c0[k]) / dt, 3)
+        return out
+
+
+# ---------------------------------------------------------------- profiles
+
+def py_spy():
+    """Path of py-spy (``.venv/bin/py-spy`` or on PATH), or None."""
+    local = os.path.join(os.path.dirname(sys.executable), 'py-spy')
+    return local if os.access(local, os.X_OK) else shutil.which('py-spy')
+
+
+def start_py_spy(pid, duration, rate=250, subprocesses=False):
+    """Start ``py-spy record`` on ``pid`` for ``duration`` s (raw collapsed stacks).
+
+    Returns
+    -------
+    (Popen, path) or None
+        None when py-spy is not installed.
+    """
+    exe = py_spy()
+    if exe is None:
+        return None
+    fd, path = tempfile.mkstemp(prefix='pyspy_', suffix='.txt')
+    os.close(fd)
+    cmd = [exe, 'record', '--pid', str(pid), '--duration', str(int(max(1, duration))),
+           '--rate', str(rate), '--format', 'raw', '--output', path, '--nonblocking']
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    return proc, path
+
+
+def finish_py_spy(handle, timeout=30.0):
+    """Wait for a ``start_py_spy`` recording and summarise it (``summarise_stacks``)."""
+    if handle is None:
+        return {'available': False,
+                'note': 'py-spy not installed (.venv/bin/pip install py-spy to get profiles)'}
+    proc, path = handle
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    try:
+        with open(path) as f:
+            text = f.read()
+    finally:
+        os.unlink(path)
+    if not text.strip():
+        return {'available': False,
+                'note': f'py-spy recorded nothing: {err.decode(errors="replace")[-300:]}'}
+    return summarise_stacks(text)
+
+
+def _frame_name(frame):
+    """'function (file:line)' -> 'function (module/file.py)'."""
+    name, _, where = frame.partition(' (')
+    where = where.rstrip(')')
+    path = where.rsplit(':', 1)[0]
+    parts = path.replace('\\', '/').split('/')
+    short = '/'.join(parts[-2:]) if len(parts) > 1 else path
+    return f'{name} ({short})'
+
+
+#: Source-line fragments that mean the innermost frame is blocked in a C call (rcl_wait,
+#: a lock, a sleep): py-spy attributes that time to the calling Python line.
+WAITING_CALLS = ('.wait(', 'sleep(', '.acquire(', 'waiter.acquire', 'select(', '.join(')
+_line_cache = {}
+
+
+def _is_waiting(frame):
+    """True when the Python line of ``frame`` ('func (path:line)') is a blocking call."""
+    where = frame.rpartition(' (')[2].rstrip(')')
+    path, _, line = where.rpartition(':')
+    key = (path, line)
+    if key not in _line_cache:
+        text = ''
+        try:
+            import linecache
+            text = linecache.getline(path, int(line))
+        except (ValueError, OSError):
+            pass
+        _line_cache[key] = any(k in text for k in WAITING_CALLS)
+    return _line_cache[key]
+
+
+CATEGORIES = (
+    ('rclpy executor', ('rclpy/executors.py', 'rclpy/waitable', 'rclpy/wait',
+                        'rclpy/task.py', 'rclpy/guard', 'rclpy/timer.py')),
+    ('rclpy publish / take / messages', ('rclpy/publisher.py', 'rclpy/subscription.py',
+                                         '_joint_state.py', '_joint_command.py',
+                                         '_controller_state.py', '_wrench_stamped.py',
+                                         'msg/_', 'rclpy/')),
+    ('SimCore / MuJoCo step', ('sim_core.py',)),
+    ('sim node loop', ('sim_node.py',)),
+    ('control law', ('/laws/',)),
+    ('controller node', ('controller_base.py', '_controller.py', 'metrics.py')),
+    ('numpy', ('numpy/',)),
+    ('threading / locks', ('threading.py',)),
+)
+
+
+def _category(frame):
+    if _is_waiting(frame):
+        return 'waiting (blocked)'
+    for label, keys in CATEGORIES:
+        if any(k in frame for k in keys):
+            return label
+    return 'other'
+
+
+def summarise_stacks(text, top=10):
+    """Summarise py-spy raw (collapsed) stacks: self and inclusive shares.
+
+    Parameters
+    ----------
+    text : str
+        Lines ``frame;frame;...;frame count`` (outermost first).
+    top : int
+        Functions to list.
+
+    Returns
+    -------
+    dict
+        ``samples``; ``self`` and ``inclusive``: [(function, percent)]; ``categories``:
+        {category: percent of samples, by the innermost frame; 'waiting (blocked)' for a
+        thread blocked in a wait (rcl_wait, a condition, a sleep), which py-spy cannot always
+        tell from running}. ``self`` lists busy frames only.
+    """
+    self_counts = collections.Counter()
+    incl = collections.Counter()
+    cats = collections.Counter()
+    total = 0
+    for line in text.splitlines():
+        stack, _, count = line.rpartition(' ')
+        if not stack or not count.isdigit():
+            continue
+        n = int(count)
+        frames = [f for f in stack.split(';') if f and not f.startswith('process ')
+                  and not f.startswith('thread ')]
+        if not frames:
+            continue
+        total += n
+        named = [_frame_name(f) for f in frames]
+        cat = _category(frames[-1])
+        if cat != 'waiting (blocked)':
+            self_counts[named[-1]] += n
+        for f in set(named):
+            incl[f] += n
+        cats[cat] += n
+    if total == 0:
+        return {'available': False, 'note': 'no samples'}
+
+    def pct(counter):
+        return [(k, round(100.0 * v / total, 1)) for k, v in counter.most_common(top)]
+
+    return {'available': True, 'samples': total, 'self': pct(self_counts),
+            'inclusive': pct(incl),
+            'categories': {k: round(100.0 * v / total, 1) for k, v in cats.most_common()}}
+
+
+def cprofile_top(fn, calls, top=8):
+    """cProfile ``fn()`` called ``calls`` times; top functions by own time, us per call.
+
+    Returns
+    -------
+    list of (function, us per outer call, percent of the total)
+    """
+    import cProfile
+    import pstats
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(calls):
+        fn()
+    prof.disable()
+    st = pstats.Stats(prof)
+    total = st.total_tt
+    rows = []
+    for (file, line, func), (_, _, tt, _, _) in st.stats.items():
+        short = '/'.join(file.replace('\\', '/').split('/')[-2:])
+        rows.append((f'{func} ({short}:{line})', tt))
+    rows.sort(key=lambda r: -r[1])
+    return [(name, round(tt / calls * 1e6, 2), round(100.0 * tt / total, 1))
+            for name, tt in rows[:top]]

@@ -1,0 +1,241 @@
+"""Section 1: compute per control cycle of every law on the panda, against a Pinocchio floor.
+
+Each law is timed one ``update`` call at a time (``time.perf_counter_ns``) over a set of
+random states near home (so no cache is warmer than in a real loop), with monotonically
+increasing time. The floor of a law is the bare Pinocchio calls it cannot avoid, timed the
+same way on the same states: the difference is the Python/numpy cost of the law itself.
+"""
+
+import gc
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from common import cprofile_top, stats
+
+#: Target: operational-space law with null space, median us per cycle.
+OSC_TARGET_US = 30.0
+
+
+def _floors(robot):
+    """name -> (description, callable(q, dq)) of the Pinocchio calls each law family makes."""
+    model = robot.model
+    data = model.createData()
+    ee = robot.ee_frame_id
+
+    def gravity(q, dq):
+        pin.computeGeneralizedGravity(model, data, q)
+
+    def mass_and_bias(q, dq):
+        pin.crba(model, data, q)
+        pin.nonLinearEffects(model, data, q, dq)
+
+    def task(q, dq):
+        pin.computeAllTerms(model, data, q, dq)
+        pin.updateFramePlacements(model, data)
+        pin.computeMinverse(model, data, q)
+        pin.getFrameJacobian(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
+        pin.getFrameClassicalAcceleration(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
+
+    return {
+        'none': ('no model calls', None),
+        'gravity': ('computeGeneralizedGravity', gravity),
+        'mass_bias': ('crba + nonLinearEffects', mass_and_bias),
+        'task': ('computeAllTerms + updateFramePlacements + computeMinverse + '
+                 'getFrameJacobian + getFrameClassicalAcceleration', task),
+    }
+
+
+def _laws(robot):
+    """(name, floor, factory() -> (law, reference, wrench)) for every law."""
+    from robot_control_py.laws.base import JointReference, TaskReference
+    from robot_control_py.laws.independent_joint import IndependentJointLaw, MotorModel
+    from robot_control_py.laws.joint_space import ComputedTorque, Feedforward, JointPID, \
+        PDGravity
+    from robot_control_py.laws.velocity import VelocityLaw
+    from robot_control_py.model import Dynamics
+
+    dyn = Dynamics(robot)
+    n = robot.n
+    home = robot.home
+    limit = robot.effort_limit
+    j_eff = np.diag(dyn.mass(home))
+    w = 20.0
+    kp, kd = w * w * j_eff, 2 * w * j_eff - robot.damping
+    jref = JointReference(home + 0.05, np.full(n, 0.1), np.full(n, 0.2))
+    laws = [
+        ('joint_pid (JointPID)', 'none', lambda: (JointPID(
+            kp, 0.3 * kp, kd, u_min=-limit, u_max=limit,
+            antiwindup='conditional_integration'), jref, None)),
+        ('pd (PDGravity, no g)', 'none', lambda: (PDGravity(
+            dyn, kp, kd, gravity_compensation=False, u_min=-limit, u_max=limit), jref, None)),
+        ('pd_gravity (PDGravity)', 'gravity', lambda: (PDGravity(
+            dyn, kp, kd, u_min=-limit, u_max=limit), jref, None)),
+        ('velocity_pi (VelocityLaw)', 'none', lambda: (VelocityLaw(
+            20.0, 100.0, v_max=robot.velocity_limit, n=n), jref, None)),
+        ('feedforward (Feedforward)', 'mass_bias', lambda: (Feedforward(dyn), jref, None)),
+        ('computed_torque (ComputedTorque)', 'mass_bias', lambda: (ComputedTorque(
+            dyn, w * w, 2 * w, n=n), jref, None)),
+        ('independent_joint (IndependentJointLaw)', 'mass_bias', lambda: (IndependentJointLaw(
+            MotorModel(), j_eff, w, mass=dyn.mass, bias=dyn.nle), jref, None)),
+    ]
+    try:
+        from robot_control_py.laws.force import ForceControl, HybridMotionForce
+        from robot_control_py.laws.impedance import CartesianImpedance, \
+            CartesianSpringDamper, JointImpedance
+        from robot_control_py.laws.task_space import OperationalSpace, \
+            TaskSpaceInverseDynamics
+    except ImportError:
+        return laws, dyn
+    pose = dyn.ee_pose(home)
+    p0, R0 = pose.translation.copy(), pose.rotation.copy()
+    tref = TaskReference(p0 + [0.02, -0.01, 0.01], R0, twist=np.full(6, 0.01),
+                         accel=np.full(6, 0.02))
+    fref = TaskReference(p0, R0, wrench=np.array([0.0, 0.0, -10.0, 0.0, 0.0, 0.0]),
+                         motion_axes=np.array([True, True, False, True, True, True]))
+    wrench = np.array([0.5, -0.2, -9.0, 0.01, 0.02, 0.0])
+    stiff = [500.0] * 3 + [30.0] * 3
+    laws += [
+        ('task_space_id (TaskSpaceInverseDynamics, pose + null space)', 'task',
+         lambda: (TaskSpaceInverseDynamics(robot), tref, None)),
+        ('osc (OperationalSpace, pose + null space)', 'task',
+         lambda: (OperationalSpace(robot), tref, None)),
+        ('osc_position (OperationalSpace, position + null space)', 'task',
+         lambda: (OperationalSpace(robot, task='position'), tref, None)),
+        ('force (ForceControl, pose)', 'task',
+         lambda: (ForceControl(robot, k_fp=0.5, k_fi=5.0), fref, wrench)),
+        ('hybrid (HybridMotionForce, z force)', 'task',
+         lambda: (HybridMotionForce(robot, k_fp=0.5, k_fi=5.0), fref, wrench)),
+        ('impedance (CartesianImpedance)', 'task',
+         lambda: (CartesianImpedance(robot, stiff), tref, wrench)),
+        ('spring_damper (CartesianSpringDamper)', 'task',
+         lambda: (CartesianSpringDamper(robot, stiff), tref, wrench)),
+        ('joint_impedance (JointImpedance)', 'task',
+         lambda: (JointImpedance(robot, kp), jref, None)),
+    ]
+    return laws, dyn
+
+
+def _states(robot, count, rng):
+    from robot_control_py.laws.base import RobotState
+    q = robot.home + rng.uniform(-0.3, 0.3, (count, robot.n))
+    q = np.clip(q, robot.lower + 0.05, robot.upper - 0.05)
+    dq = rng.uniform(-0.5, 0.5, (count, robot.n))
+    return [RobotState(0.0, q[i], dq[i]) for i in range(count)]
+
+
+def _time_calls(fn, states, reps):
+    """Per-call ns of ``fn(k, state)`` over ``reps`` calls cycling through ``states``."""
+    out = np.empty(reps, dtype=np.int64)
+    clock = time.perf_counter_ns
+    m = len(states)
+    for k in range(reps):
+        s = states[k % m]
+        t0 = clock()
+        fn(k, s)
+        out[k] = clock() - t0
+    return out
+
+
+def run(quick=False, log=print):
+    """Time every law and its floor; return the section's results (dict)."""
+    from robot_control_py.model import load_robot
+    robot = load_robot('panda')
+    reps = 600 if quick else 4000
+    rng = np.random.default_rng(1)
+    states = _states(robot, 256, rng)
+    floors = _floors(robot)
+    laws, _ = _laws(robot)
+    empty = _time_calls(lambda k, s: None, states, reps)
+    floor_stats = {}
+    for key, (desc, fn) in floors.items():
+        if fn is None:
+            floor_stats[key] = (desc, None)
+            continue
+        fn(states[0].q, states[0].dq)
+        ns = _time_calls(lambda k, s: fn(s.q, s.dq), states, reps)
+        floor_stats[key] = (desc, stats(ns, 1e-3))
+    rows = []
+    gc_was = gc.isenabled()
+    for name, floor, factory in laws:
+        law, ref, wrench = factory()
+        law.reset(states[0])
+        dt = 1e-3
+
+        def call(k, s, law=law, ref=ref, wrench=wrench):
+            law.update((k + 1) * dt, s, ref, wrench)
+
+        call(0, states[0])
+        gc.disable()
+        try:
+            ns = _time_calls(call, states, reps)
+        finally:
+            if gc_was:
+                gc.enable()
+        st = stats(ns, 1e-3)
+        fdesc, fst = floor_stats[floor]
+        row = {'law': name, 'median_us': st['median'], 'p99_us': st['p99'],
+               'floor_calls': fdesc,
+               'floor_median_us': None if fst is None else fst['median'],
+               'floor_p99_us': None if fst is None else fst['p99']}
+        row['overhead_us'] = st['median'] - (row['floor_median_us'] or 0.0)
+        row['ratio_to_floor'] = (st['median'] / fst['median'] if fst else None)
+        rows.append(row)
+        log(f'  {name:58s} {st["median"]:8.1f} us (p99 {st["p99"]:7.1f}), floor '
+            f'{row["floor_median_us"] or 0:5.1f} us')
+    osc = next((r for r in rows if r['law'].startswith('osc (')), None)
+    targets = []
+    profiles = {}
+    if osc is not None:
+        passed = osc['median_us'] < OSC_TARGET_US
+        targets.append({'section': 'compute', 'name': 'operational-space law with null space '
+                        '(pose), median per cycle', 'target': f'< {OSC_TARGET_US:g} us',
+                        'measured': osc['median_us'], 'unit': 'us', 'passed': passed})
+        if not passed:
+            profiles['osc'] = _profile_osc(robot, states)
+    return {'reps': reps, 'timer_overhead_ns': stats(empty)['median'], 'laws': rows,
+            'floors': {k: {'calls': d, **(s or {})} for k, (d, s) in floor_stats.items()},
+            'targets': targets, 'profiles': profiles}
+
+
+def _profile_osc(robot, states):
+    """Where the OSC cycle goes: cProfile top functions and a split by stage."""
+    from robot_control_py.laws.task_space import OperationalSpace
+    from robot_control_py.laws.base import TaskReference
+    law = OperationalSpace(robot)
+    law.reset(states[0])
+    d = law.dyn
+    ref = TaskReference(d.p + 0.01, d.R.copy())
+    k = [0]
+
+    def cycle():
+        k[0] += 1
+        law.update(k[0] * 1e-3, states[k[0] % len(states)], ref)
+
+    top = cprofile_top(cycle, 2000)
+    # Stage split without the profiler (medians of the pieces, us).
+    s = states[0]
+    stages = {}
+
+    def med(fn, reps=2000):
+        ns = _time_calls(lambda i, st: fn(), states, reps)
+        return round(float(np.median(ns)) * 1e-3, 2)
+
+    stages['whole update'] = med(cycle)
+    stages['TaskDynamics.update (Pinocchio pass + copies)'] = med(lambda: d.update(s.q, s.dq))
+    from robot_control_py.laws.kinematics import check_state, check_task_reference
+    stages['input checks (check_state + check_task_reference)'] = med(
+        lambda: (check_state(s, d.n), check_task_reference(ref)))
+    p = ref.position
+    R = ref.rotation
+    stages['task servo (pose error via log3, PD)'] = med(lambda: law.task_acceleration(1e-3, (
+        p, R, ref.twist, ref.accel, ref.wrench, ref.motion_axes)))
+
+    def lam():
+        d._have_lambda = False
+        return d.Lambda
+    stages['Lambda = (J M^-1 J^T)^-1 (inv + trace check)'] = med(lam)
+    stages['null-space torque N^T M a0 (Jbar)'] = med(
+        lambda: (setattr(d, '_jbar', None), law.posture_torque()))
+    return {'cprofile_top': top, 'stages_us': stages}

@@ -1,0 +1,392 @@
+"""Sections 2 and 3: closed loops through ROS (rclpy + Fast DDS), real time and lockstep.
+
+Section 2 (real time, 1 kHz): the sim (``sim_node``, ``state_rate`` 1000, 1 ms step) and a
+controller (``joint_pid_controller``, its default law ``pd_gravity``) run as separate
+processes, the installed executables that ``ros2 run`` starts; a monitor node in this
+process subscribes to /joint_states, /joint_commands and /sim/status and takes each
+message's DDS timestamps (``source_timestamp``: when the writer published it,
+``received_timestamp``: when the monitor got it; one system clock):
+
+* achieved rate: states per second received in the window, the sim's own /sim/status
+  ``achieved_rate``, and sim seconds per wall second times the state rate;
+* periods on time: gaps between consecutive state publications (source timestamps, i.e.
+  the sim side) within half a period of the 1 ms period;
+* commands in time: the command answering state k reached the monitor before the sim
+  published state k+1 (so the sim could apply it in the next period);
+* state-to-command latency: command received (monitor) minus the state's publication
+  (sim); the monitor is a third reader on the same DDS path as the sim, so this is the
+  round trip sim -> controller -> sim up to the difference of the two readers.
+
+Section 3 (lockstep): the sim steps only when the command for its last state arrives, so
+control cycles per second are the whole round trip's throughput: in one process (sim and
+controller nodes in one executor, like ``scripts/launch.py --one-process``) and across
+processes (rate from the steps and wall stamps of /sim/status).
+"""
+
+import os
+import struct
+import time
+
+import numpy as np
+
+from common import Children, CpuMeter, finish_py_spy, installed_executable, start_py_spy, \
+    stats
+
+RATE = 1000.0
+PERIOD_NS = 1_000_000
+REALTIME_TARGET_HZ = 990.0
+LATENCY_TARGET_MS = 2.0
+LOCKSTEP_ONE_TARGET = 3000.0
+LOCKSTEP_CROSS_TARGET = 1500.0
+#: Controller executable -> (module, node class) for the one-process runs.
+CONTROLLER_CLASSES = {
+    'joint_pid_controller': ('robot_control_py.nodes.joint_pid_controller',
+                             'JointPidController'),
+    'computed_torque_controller': ('robot_control_py.nodes.computed_torque_controller',
+                                   'ComputedTorqueController'),
+}
+
+
+_LE = struct.Struct('<iI')
+_BE = struct.Struct('>iI')
+
+
+def _cdr_stamp_ns(data):
+    """header.stamp of a serialised message that starts with a std_msgs/Header, ns.
+
+    CDR: a 4-byte encapsulation header (0x00 0x01 = little endian), then
+    ``int32 sec, uint32 nanosec``. Reading it from the raw bytes spares the monitor the
+    deserialisation of every message (it runs at 2 kHz beside the loop it measures).
+    """
+    if data[1] == 1:
+        sec, nsec = _LE.unpack_from(data, 4)
+    else:
+        sec, nsec = _BE.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class Monitor:
+    """The measuring node: records stamps and DDS timestamps of the loop's topics.
+
+    The loop topics are taken raw (serialised) with their message info; only the stamp is
+    decoded, so the monitor costs the machine as little as an rclpy reader can.
+    """
+
+    def __init__(self, context, loop_topics=True):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile
+        from sensor_msgs.msg import JointState
+        from robot_control_py import names
+        from robot_interfaces_msgs.msg import JointCommand, SimStatus
+
+        self.node = rclpy.create_node('benchmark_monitor', context=context)
+        self.states, self.commands, self.status = [], [], []
+        qos = QoSProfile(depth=1000)
+        if loop_topics:
+            self.node.create_subscription(JointState, names.JOINT_STATES, self._on_state, qos,
+                                          raw=True)
+            self.node.create_subscription(JointCommand, names.JOINT_COMMANDS, self._on_command,
+                                          qos, raw=True)
+        self.node.create_subscription(SimStatus, names.SIM_STATUS, self._on_status, qos)
+        # (rclpy's EventsExecutor would cost less, but it fails on raw callbacks with
+        # message info: 'SystemError: null argument to internal routine', rclpy 7.1.)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+
+    def _on_state(self, data, info):
+        self.states.append((_cdr_stamp_ns(data), info['source_timestamp'],
+                            info['received_timestamp']))
+
+    def _on_command(self, data, info):
+        self.commands.append((_cdr_stamp_ns(data), info['source_timestamp'],
+                              info['received_timestamp']))
+
+    def _on_status(self, msg):
+        self.status.append((time.time_ns(), msg))
+
+    def spin_for(self, seconds, check=None):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+            if check is not None:
+                check()
+
+    def spin_until(self, predicate, timeout, check=None, what='condition'):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            self.executor.spin_once(timeout_sec=0.02)
+            if check is not None:
+                check()
+        raise RuntimeError(f'timed out after {timeout:g} s waiting for {what}')
+
+    def last_status(self):
+        return self.status[-1][1] if self.status else None
+
+    def destroy(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+
+
+def _running(monitor, controller):
+    def ok():
+        s = monitor.last_status()
+        return s is not None and s.active_controller == controller and not s.holding
+    return ok
+
+
+def _sim_cmd(lockstep):
+    return [installed_executable('robot_sim_py', 'sim_node'), '--ros-args',
+            '-p', 'robot:=panda', '-p', 'timestep:=0.001', '-p', f'state_rate:={RATE}',
+            '-p', f'lockstep:={"true" if lockstep else "false"}']
+
+
+def _controller_cmd(controller):
+    return [installed_executable('robot_control_py', controller), '--ros-args',
+            '-p', 'active:=true', '-p', 'activation_timeout:=60.0']
+
+
+def _profile_pids(monitor, pids, seconds, check):
+    """py-spy both processes at once while the loop runs (after the measurement)."""
+    handles = {name: start_py_spy(pid, seconds) for name, pid in pids.items()}
+    if all(h is None for h in handles.values()):
+        return {name: finish_py_spy(None) for name in pids}
+    monitor.spin_for(seconds + 0.5, check)
+    return {name: finish_py_spy(h, timeout=seconds + 20) for name, h in handles.items()}
+
+
+def realtime(context, env, log_dir, controller='joint_pid_controller', duration=15.0,
+             profile=True, log=print):
+    """Section 2 for one controller; return its results (dict)."""
+    children = Children(log_dir)
+    monitor = Monitor(context)
+    try:
+        sim = children.start('sim_rt', _sim_cmd(False), env)
+        ctl = children.start(f'{controller}_rt', _controller_cmd(controller), env)
+        log(f'  started sim (pid {sim.pid}) and {controller} (pid {ctl.pid}); waiting for '
+            f'the controller to take over')
+        monitor.spin_until(_running(monitor, controller), 90.0, children.check_alive,
+                           f'/sim/status to show {controller} commanding')
+        monitor.spin_for(1.0, children.check_alive)              # warm-up
+        s0, c0, st0 = len(monitor.states), len(monitor.commands), len(monitor.status)
+        w0 = time.time_ns()
+        cpu = CpuMeter({'sim': sim.pid, controller: ctl.pid, 'monitor': os.getpid()})
+        log(f'  measuring {duration:g} s ...')
+        monitor.spin_for(duration, children.check_alive)
+        w1 = time.time_ns()
+        shares = cpu.shares()
+        s1, c1, st1 = len(monitor.states), len(monitor.commands), len(monitor.status)
+        result = _analyse_realtime(monitor.states[s0:s1], monitor.commands[c0:c1],
+                                   monitor.status[st0:st1], (w1 - w0) * 1e-9)
+        result['controller'] = controller
+        result['duration_s'] = (w1 - w0) * 1e-9
+        result['cpu_share'] = shares
+        last = monitor.last_status()
+        result['sim_status_message'] = last.message if last is not None else ''
+        missed = (result['achieved_rate_hz'] < REALTIME_TARGET_HZ
+                  or result['latency_ms']['p99'] >= LATENCY_TARGET_MS)
+        if profile and missed:
+            log('  target missed: profiling the sim and the controller (py-spy, 5 s) ...')
+            result['profiles'] = _profile_pids(monitor, {'sim': sim.pid, controller: ctl.pid},
+                                               5.0, children.check_alive)
+    finally:
+        result_codes = children.stop()
+        monitor.destroy()
+    result['exit_codes'] = result_codes
+    return result
+
+
+def realtime_unmonitored(context, env, log_dir, controller='joint_pid_controller',
+                         duration=10.0, log=print):
+    """Section 2 without a reader on the loop topics: the rate from /sim/status only.
+
+    The monitor costs the two-core machine about 0.4 core at 1 kHz; this run shows the loop
+    without that load (no latency: that needs the loop topics).
+    """
+    children = Children(log_dir)
+    monitor = Monitor(context, loop_topics=False)
+    result = {'controller': controller}
+    try:
+        sim = children.start('sim_rt_unmonitored', _sim_cmd(False), env)
+        ctl = children.start(f'{controller}_rt_unmonitored', _controller_cmd(controller), env)
+        monitor.spin_until(_running(monitor, controller), 90.0, children.check_alive,
+                           f'/sim/status to show {controller} commanding')
+        monitor.spin_for(1.0, children.check_alive)
+        st0 = len(monitor.status)
+        cpu = CpuMeter({'sim': sim.pid, controller: ctl.pid, 'monitor': os.getpid()})
+        log(f'  measuring {duration:g} s without a reader on the loop topics ...')
+        monitor.spin_for(duration, children.check_alive)
+        result['cpu_share'] = cpu.shares()
+        window = monitor.status[st0:]
+        if len(window) >= 2:
+            (t_a, a), (t_b, b) = window[0], window[-1]
+            result['achieved_rate_hz'] = (b.steps - a.steps) / ((t_b - t_a) * 1e-9)
+            result['sim_seconds_per_wall_second'] = (b.sim_time - a.sim_time) / (
+                (t_b - t_a) * 1e-9)
+        else:
+            result['achieved_rate_hz'] = 0.0
+        rates = [m.achieved_rate for _, m in window if m.achieved_rate > 0]
+        result['sim_status_achieved_rate'] = stats(rates)
+        result['sim_status_message'] = window[-1][1].message if window else ''
+        result['duration_s'] = duration
+    finally:
+        result['exit_codes'] = children.stop()
+        monitor.destroy()
+    return result
+
+
+def _analyse_realtime(states, commands, status, duration):
+    S = np.array(states, dtype=np.int64).reshape(-1, 3)
+    C = np.array(commands, dtype=np.int64).reshape(-1, 3)
+    # Unique states in stamp order (a state is never published twice in real time).
+    _, first = np.unique(S[:, 0], return_index=True)
+    S = S[np.sort(first)]
+    S = S[np.argsort(S[:, 0], kind='stable')]
+    out = {'states': int(len(S)), 'commands': int(len(C))}
+    out['achieved_rate_hz'] = len(S) / duration if duration > 0 else 0.0
+    if len(S) > 1:
+        sim_s = (S[-1, 0] - S[0, 0]) * 1e-9
+        wall_s = (S[-1, 1] - S[0, 1]) * 1e-9
+        out['sim_seconds_per_wall_second'] = sim_s / wall_s if wall_s > 0 else 0.0
+        gaps = np.diff(S[:, 1]) * 1e-6                         # ms, sim side
+        out['publish_gap_ms'] = stats(gaps)
+        on_time = (gaps >= 0.5) & (gaps <= 1.5)
+        out['periods_on_time'] = float(on_time.mean())
+        out['stamp_gaps_over_one_period'] = int(np.count_nonzero(np.diff(S[:, 0]) > PERIOD_NS))
+        rx = np.diff(S[:, 2]) * 1e-6
+        out['receive_gap_ms'] = stats(rx)
+    rates = [m.achieved_rate for _, m in status if m.achieved_rate > 0]
+    out['sim_status_achieved_rate_hz'] = stats(rates)['median'] if rates else None
+    # Latency: command received - state published, matched by stamp.
+    src = {int(k): (int(a), int(b)) for k, a, b in S}
+    lat, resp, deliver = [], [], []
+    answered = {}
+    for stamp, c_src, c_rx in C:
+        s = src.get(int(stamp))
+        if s is None:
+            continue
+        if int(stamp) in answered:
+            continue                                           # zero-order-hold re-sends
+        answered[int(stamp)] = c_rx
+        lat.append(c_rx - s[0])
+        resp.append(c_src - s[0])
+        deliver.append(c_rx - c_src)
+    out['latency_ms'] = stats(lat, 1e-6)
+    out['controller_response_ms'] = stats(resp, 1e-6)
+    out['command_delivery_ms'] = stats(deliver, 1e-6)
+    out['states_without_command'] = int(len(S) - len(answered))
+    if len(S) > 1:
+        nxt = S[1:, 1]
+        got = np.array([answered.get(int(k), np.iinfo(np.int64).max) for k in S[:-1, 0]])
+        out['commands_in_time'] = float(np.mean(got < nxt))
+    return out
+
+
+def lockstep_cross(context, env, log_dir, controller='joint_pid_controller', duration=8.0,
+                   profile=True, log=print):
+    """Section 3 across processes; return the results (dict)."""
+    children = Children(log_dir)
+    monitor = Monitor(context, loop_topics=False)
+    result = {'controller': controller}
+    try:
+        sim = children.start('sim_lockstep', _sim_cmd(True), env)
+        ctl = children.start(f'{controller}_lockstep', _controller_cmd(controller), env)
+        log(f'  started sim (pid {sim.pid}, lockstep) and {controller} (pid {ctl.pid})')
+        monitor.spin_until(_running(monitor, controller), 90.0, children.check_alive,
+                           f'/sim/status to show {controller} commanding')
+        monitor.spin_for(1.5, children.check_alive)
+        st0 = len(monitor.status)
+        cpu = CpuMeter({'sim': sim.pid, controller: ctl.pid, 'monitor': os.getpid()})
+        log(f'  measuring {duration:g} s ...')
+        monitor.spin_for(duration, children.check_alive)
+        result['cpu_share'] = cpu.shares()
+        window = monitor.status[st0:]
+        if len(window) >= 2:
+            (t_a, a), (t_b, b) = window[0], window[-1]
+            result['cycles_per_s'] = (b.steps - a.steps) / ((t_b - t_a) * 1e-9)
+            result['sim_time_advanced_s'] = b.sim_time - a.sim_time
+        else:
+            result['cycles_per_s'] = 0.0
+        rates = [m.achieved_rate for _, m in window if m.achieved_rate > 0]
+        result['sim_status_achieved_rate'] = stats(rates)
+        result['duration_s'] = duration
+        if profile and result['cycles_per_s'] < LOCKSTEP_CROSS_TARGET:
+            log('  target missed: profiling the sim and the controller (py-spy, 5 s) ...')
+            result['profiles'] = _profile_pids(monitor, {'sim': sim.pid, controller: ctl.pid},
+                                               5.0, children.check_alive)
+    finally:
+        result['exit_codes'] = children.stop()
+        monitor.destroy()
+    return result
+
+
+def lockstep_one_process(duration=5.0, executor_kind='single', profile=False, log=print,
+                         controller='joint_pid_controller'):
+    """Section 3 in one process: SimNode and the controller node in one executor."""
+    import importlib
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from robot_sim_py.sim_node import SimNode
+
+    from rclpy.logging import LoggingSeverity, set_logger_level
+    for name in ('sim', controller):
+        set_logger_level(name, LoggingSeverity.WARN)          # keep the progress output
+    ctx = Context()
+    rclpy.init(context=ctx)
+    nodes = []
+    result = {'executor': executor_kind, 'controller': controller}
+    try:
+        if executor_kind == 'events':
+            from rclpy.experimental import EventsExecutor
+            ex = EventsExecutor(context=ctx)
+        else:
+            from rclpy.executors import SingleThreadedExecutor
+            ex = SingleThreadedExecutor(context=ctx)
+        sim = SimNode(context=ctx, parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('state_rate', value=RATE),
+            Parameter('timestep', value=0.001)])
+        module, name = CONTROLLER_CLASSES[controller]
+        cls = getattr(importlib.import_module(module), name)
+        ctl = cls(context=ctx, parameter_overrides=[Parameter('active', value=True)])
+        nodes = [sim, ctl]
+        for n in nodes:
+            ex.add_node(n)
+
+        def spin_for(seconds):
+            deadline = time.monotonic() + seconds
+            while time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.02)
+
+        deadline = time.monotonic() + 30.0
+        while not ctl.commanding and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.02)
+        if not ctl.commanding:
+            raise RuntimeError('the in-process controller did not take over within 30 s')
+        spin_for(1.0)
+        steps0, w0 = sim.core.steps, time.monotonic()
+        cpu = CpuMeter({'process': os.getpid()})
+        spin_for(duration)
+        steps1, w1 = sim.core.steps, time.monotonic()
+        result['cpu_share'] = cpu.shares()
+        result['cycles_per_s'] = (steps1 - steps0) / (w1 - w0)
+        result['duration_s'] = w1 - w0
+        log(f'  one process, {executor_kind} executor: {result["cycles_per_s"]:,.0f} cycles/s')
+        if profile:
+            handle = start_py_spy(os.getpid(), 4.0)
+            if handle is not None:
+                spin_for(4.5)
+            result['profiles'] = {'one process': finish_py_spy(handle, timeout=30.0)}
+    finally:
+        for n in nodes:
+            try:
+                ex.remove_node(n)
+            except Exception:                                  # noqa: B902 - teardown
+                pass
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    return result

@@ -1,0 +1,493 @@
+#!/usr/bin/env python3
+"""Benchmarks and the fidelity report: writes reports/benchmark.json and reports/benchmark.md.
+
+Five measurements (see docs/benchmarks.md for what each means and the latest numbers):
+
+1. ``compute``: law compute per control cycle on the panda (median, p99) against the floor
+   of the Pinocchio calls each law makes;
+2. ``realtime``: the closed loop at 1 kHz through ROS, sim and controller in separate
+   processes: achieved rate, periods on time, state-to-command latency;
+3. ``lockstep``: lockstep throughput (control cycles per second) in one process and across
+   processes;
+4. ``direct``: the same laws and MuJoCo with no ROS in between (robot_sim_py.direct_loop);
+5. ``fidelity``: each controller's standard scenario against the analytic prediction.
+
+This is not a test: it measures and reports (medians and ratios from one run; the machine
+is a noisy shared VM). Where a target is missed it profiles (cProfile for the pure parts,
+py-spy for the ROS processes when installed: ``.venv/bin/pip install py-spy``) and the
+report says what bounds the rest.
+
+Every ROS process it starts uses localhost-only discovery and the benchmark's own
+ROS_DOMAIN_ID (``--domain-id``; default: $ROS_DOMAIN_ID, else random in 101-200), and is
+stopped by its PID (SIGINT, then SIGKILL after a timeout), also on Ctrl-C and errors. The
+ROS sections start the installed executables: run ``scripts/setup.sh`` first.
+
+Usage::
+
+    .venv/bin/python benchmarks/run_benchmarks.py            # everything, about 3 minutes
+    .venv/bin/python benchmarks/run_benchmarks.py --quick    # short runs (smoke test)
+    .venv/bin/python benchmarks/run_benchmarks.py --only compute --only fidelity
+"""
+
+import argparse
+import json
+import os
+import signal
+import sys
+import tempfile
+import time
+import traceback
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import common  # noqa: E402  (puts the source tree on sys.path)
+from common import fmt, machine_facts, ros_environment, stale_installs  # noqa: E402
+
+SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity')
+#: Execution order: the pure measurements first, the ROS processes after.
+RUN_ORDER = ('compute', 'direct', 'fidelity', 'realtime', 'lockstep')
+TITLES = {
+    'compute': '1. Compute per control cycle (panda, no ROS)',
+    'realtime': '2. Closed loop in real time at 1 kHz (separate processes)',
+    'lockstep': '3. Lockstep throughput',
+    'direct': '4. Direct loop: laws + MuJoCo, no ROS',
+    'fidelity': '5. Fidelity: measured response vs analytic prediction',
+}
+
+
+class Terminated(Exception):
+    """SIGTERM: stop like Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def parser():
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--quick', action='store_true', help='short runs (a smoke test)')
+    p.add_argument('--only', action='append', choices=SECTIONS, metavar='SECTION',
+                   help=f'run only this section (repeatable): {", ".join(SECTIONS)}')
+    p.add_argument('--out', default=os.path.join(common.ROOT, 'reports'),
+                   help='folder of benchmark.json and benchmark.md (default: reports/)')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS_DOMAIN_ID for every ROS process (default: $ROS_DOMAIN_ID, else '
+                        'random in 101-200)')
+    p.add_argument('--no-profile', action='store_true',
+                   help='do not profile missed targets')
+    p.add_argument('--realtime-seconds', type=float, default=None,
+                   help='measurement window of section 2 (default 15, --quick 3)')
+    return p
+
+
+# ---------------------------------------------------------------- sections
+
+def run_ros_sections(which, args, log):
+    """Sections 2 and 3 (they share the monitor's rclpy context)."""
+    import rclpy
+    from rclpy.context import Context
+    import ros_loops
+
+    env, domain = ros_environment(args.domain_id)
+    # This process's nodes (the monitor, the one-process loop) use the same settings.
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = env['ROS_AUTOMATIC_DISCOVERY_RANGE']
+    stale = stale_installs(['robot_sim_py/sim_node.py', 'robot_sim_py/sim_core.py',
+                            'robot_control_py/nodes/controller_base.py',
+                            'robot_control_py/nodes/joint_pid_controller.py',
+                            'robot_control_py/nodes/computed_torque_controller.py',
+                            'robot_control_py/laws/joint_space.py',
+                            'robot_control_py/laws/pid.py'])
+    if stale:
+        log(f'  WARNING: the installed copies of {", ".join(stale)} differ from the source '
+            f'tree; run scripts/setup.sh to benchmark this checkout')
+    log_dir = tempfile.mkdtemp(prefix='benchmark_logs_')
+    log(f'  ROS_DOMAIN_ID {domain}, localhost-only discovery; node logs in {log_dir}')
+    out = {}
+    ctx = Context()
+    rclpy.init(context=ctx)
+    profile = not args.no_profile
+    try:
+        if 'realtime' in which:
+            secs = args.realtime_seconds or (3.0 if args.quick else 15.0)
+            runs = []
+            controllers = ['joint_pid_controller'] + ([] if args.quick
+                                                      else ['computed_torque_controller'])
+            for c in controllers:
+                log(f'  [{c}]')
+                r = ros_loops.realtime(ctx, env, log_dir, c, secs, profile=profile, log=log)
+                log(f'  -> {r["achieved_rate_hz"]:.1f} Hz, periods on time '
+                    f'{100 * r.get("periods_on_time", 0):.1f} %, latency p50 '
+                    f'{r["latency_ms"]["median"]:.3f} ms p99 {r["latency_ms"]["p99"]:.3f} ms')
+                runs.append(r)
+            log('  [joint_pid_controller, no reader on the loop topics]')
+            quiet = ros_loops.realtime_unmonitored(ctx, env, log_dir, 'joint_pid_controller',
+                                                   secs, log=log)
+            log(f'  -> {quiet["achieved_rate_hz"]:.1f} Hz from /sim/status')
+            main = runs[0]
+            out['realtime'] = {'runs': runs, 'unmonitored': quiet, 'targets': [
+                {'section': 'realtime', 'name': 'achieved rate at 1 kHz (joint_pid_controller)',
+                 'target': f'>= {ros_loops.REALTIME_TARGET_HZ:g} Hz',
+                 'measured': main['achieved_rate_hz'], 'unit': 'Hz',
+                 'passed': main['achieved_rate_hz'] >= ros_loops.REALTIME_TARGET_HZ},
+                {'section': 'realtime', 'name': 'state-to-command latency p99 '
+                 '(joint_pid_controller)', 'target': f'< {ros_loops.LATENCY_TARGET_MS:g} ms',
+                 'measured': main['latency_ms']['p99'], 'unit': 'ms',
+                 'passed': main['latency_ms']['p99'] < ros_loops.LATENCY_TARGET_MS}]}
+        if 'lockstep' in which:
+            secs = 2.0 if args.quick else 5.0
+            one = []
+            for kind in ('single', 'events'):
+                r = ros_loops.lockstep_one_process(secs, kind, log=log)
+                one.append(r)
+            best_single = one[0]
+            if profile and best_single['cycles_per_s'] < ros_loops.LOCKSTEP_ONE_TARGET:
+                log('  one-process target missed: profiling it (py-spy, 4 s) ...')
+                prof = ros_loops.lockstep_one_process(1.0, 'single', profile=True,
+                                                      log=lambda *a: None)
+                best_single['profiles'] = prof.get('profiles', {})
+            log('  [across processes]')
+            cross = ros_loops.lockstep_cross(ctx, env, log_dir, 'joint_pid_controller',
+                                             3.0 if args.quick else 8.0, profile=profile,
+                                             log=log)
+            log(f'  -> across processes: {cross["cycles_per_s"]:,.0f} cycles/s')
+            out['lockstep'] = {'one_process': one, 'cross_process': cross, 'targets': [
+                {'section': 'lockstep', 'name': 'lockstep, one process (SingleThreadedExecutor)',
+                 'target': f'>= {ros_loops.LOCKSTEP_ONE_TARGET:,.0f} cycles/s',
+                 'measured': one[0]['cycles_per_s'], 'unit': 'cycles/s',
+                 'passed': one[0]['cycles_per_s'] >= ros_loops.LOCKSTEP_ONE_TARGET},
+                {'section': 'lockstep', 'name': 'lockstep, across processes',
+                 'target': f'>= {ros_loops.LOCKSTEP_CROSS_TARGET:,.0f} cycles/s',
+                 'measured': cross['cycles_per_s'], 'unit': 'cycles/s',
+                 'passed': cross['cycles_per_s'] >= ros_loops.LOCKSTEP_CROSS_TARGET}]}
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    return out
+
+
+def run_sections(args, log):
+    which = args.only or list(SECTIONS)
+    results, errors = {}, {}
+    for name in RUN_ORDER:
+        if name not in which or name in results:
+            continue
+        log(f'\n== {TITLES[name]}')
+        t0 = time.monotonic()
+        try:
+            if name == 'compute':
+                import compute
+                results[name] = compute.run(args.quick, log)
+            elif name == 'direct':
+                import direct
+                results[name] = direct.run(args.quick, log)
+            elif name == 'fidelity':
+                import fidelity
+                results[name] = fidelity.run(args.quick, log)
+            else:
+                ros = [s for s in ('realtime', 'lockstep') if s in which]
+                results.update(run_ros_sections(ros, args, log))
+        except (KeyboardInterrupt, Terminated):
+            raise
+        except Exception as exc:                               # noqa: B902 - report it
+            errors[name] = f'{type(exc).__name__}: {exc}'
+            log(f'  FAILED: {errors[name]}')
+            traceback.print_exc()
+        log(f'  ({time.monotonic() - t0:.1f} s)')
+    return results, errors
+
+
+# ---------------------------------------------------------------- report
+
+def all_targets(results):
+    out = []
+    for name in SECTIONS:
+        out += results.get(name, {}).get('targets', [])
+    return out
+
+
+def _table(header, rows):
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
+    lines += ['| ' + ' | '.join(str(c) for c in r) + ' |' for r in rows]
+    return '\n'.join(lines)
+
+
+def _profile_md(title, prof):
+    if not prof:
+        return ''
+    if not prof.get('available', True):
+        return f'*{title}*: {prof.get("note", "no profile")}\n'
+    lines = [f'*{title}* ({prof["samples"]} py-spy samples of the active threads):', '']
+    cats = ', '.join(f'{k} {v:g} %' for k, v in prof['categories'].items())
+    lines.append(f'- by innermost frame: {cats}')
+    lines.append('- top own time: ' + '; '.join(f'`{f}` {p:g} %' for f, p in prof['self'][:6]))
+    lines.append('- top inclusive: ' + '; '.join(f'`{f}` {p:g} %'
+                                                 for f, p in prof['inclusive'][:8]))
+    return '\n'.join(lines) + '\n'
+
+
+def bounds_text(results, machine):
+    """What bounds each missed target, from the measured numbers and profiles."""
+    out = []
+    cores = machine['usable_cpus']
+    comp = results.get('compute')
+    if comp and any(not t['passed'] for t in comp['targets']):
+        osc = next(r for r in comp['laws'] if r['law'].startswith('osc ('))
+        prof = comp['profiles'].get('osc', {})
+        stages = prof.get('stages_us', {})
+        parts = '; '.join(f'{k} {v:g} us' for k, v in stages.items())
+        out.append(
+            f'- **Operational-space law** ({fmt(osc["median_us"])} us, target < 30 us): the '
+            f'Pinocchio floor is {fmt(osc["floor_median_us"])} us, so '
+            f'{fmt(osc["overhead_us"])} us is Python and numpy in the law '
+            f'(laws/task_space.py, laws/kinematics.py; not this benchmark\'s code). Stage '
+            f'medians: {parts}. cProfile, share of own time: '
+            + '; '.join(f'`{f}` {p:g} %' for f, _, p in prof.get('cprofile_top', [])[:6])
+            + '. Each small numpy call costs 1-3 us here, so the cycle is bounded by the '
+              'number of numpy calls, not by arithmetic.')
+    direct = results.get('direct')
+    if direct and any(not t['passed'] for t in direct['targets']):
+        pid = next(r for r in direct['rows'] if r['law'].startswith('joint_pid') and r['record'])
+        prof = direct['profiles'].get('direct_pid', {})
+        out.append(
+            f'- **Direct loop, joint PID** ({fmt(pid["cycles_per_s"])} cycles/s, target '
+            f'20,000, i.e. 50 us per cycle): per cycle the law takes {fmt(pid["law_us"])} us, '
+            f'SimCore.step {fmt(pid["sim_step_us"])} us (bare mj_step '
+            f'{fmt(prof.get("mj_step_us"))} us, SimCore.step alone '
+            f'{fmt(prof.get("simcore_step_us"))} us) and the loop with its recording '
+            f'{fmt(pid["loop_us"])} us. cProfile, share of own time: '
+            + '; '.join(f'`{f}` {p:g} %' for f, _, p in prof.get('cprofile_top', [])[:8])
+            + '.')
+    rt = results.get('realtime')
+    if rt and any(not t['passed'] for t in rt['targets']):
+        r = rt['runs'][0]
+        cpu = r.get('cpu_share', {})
+        cpu_text = ', '.join(f'{k} {100 * v:.0f} %' for k, v in cpu.items() if v is not None)
+        out.append(
+            f'- **Real time at 1 kHz** ({fmt(r["achieved_rate_hz"])} Hz, latency p99 '
+            f'{fmt(r["latency_ms"]["p99"])} ms): CPU use in the window (one core = 100 %): '
+            f'{cpu_text}, on {cores} usable cores with load average '
+            f'{machine["load_average_start"]} at the start (other work on the machine '
+            f'competes for the same cores). Controller response (state published -> command '
+            f'published) p50 {fmt(r["controller_response_ms"]["median"])} ms, p99 '
+            f'{fmt(r["controller_response_ms"]["p99"])} ms; command delivery p50 '
+            f'{fmt(r["command_delivery_ms"]["median"])} ms, p99 '
+            f'{fmt(r["command_delivery_ms"]["p99"])} ms. Bounded by rclpy and the VM: each '
+            f'message costs the Python executor tens of microseconds in every process '
+            f'(see the profiles), three Python processes share two cores, and this VM stalls '
+            f'a plain Python sleep loop for 70-125 ms a few times per 5 s '
+            f'(shared/notes/ros-wheel-stack.md); a 1 kHz rclpy timer alone reached only '
+            f'900-943 Hz there. When the machine is short of CPU the controller\'s '
+            f'subscription queue (depth 10) overflows and states go unanswered '
+            f'({fmt(r["states_without_command"])} of {fmt(r["states"])} here).'
+            + (f' Without the monitor\'s reader (about '
+               f'{100 * (cpu.get("monitor") or 0):.0f} % of a core) the sim ran '
+               f'{fmt(rt["unmonitored"]["achieved_rate_hz"])} periods/s.'
+               if rt.get('unmonitored') else ''))
+    ls = results.get('lockstep')
+    if ls and any(not t['passed'] for t in ls['targets']):
+        one = ls['one_process'][0]
+        cross = ls['cross_process']
+        cpu = cross.get('cpu_share', {})
+        cpu_text = ', '.join(f'{k} {100 * v:.0f} %' for k, v in cpu.items() if v is not None)
+        out.append(
+            f'- **Lockstep** (one process {fmt(one["cycles_per_s"])} cycles/s, across '
+            f'processes {fmt(cross["cycles_per_s"])} cycles/s): every cycle is a full round '
+            f'trip (publish state -> take in the controller -> law -> publish command -> take '
+            f'in the sim -> step), serialised, so the cycle time is the sum of the rclpy '
+            f'publish/take/executor costs in both nodes plus the law and the step; the direct '
+            f'loop shows the law and the step alone. CPU use across processes: {cpu_text}.')
+    return '\n'.join(out)
+
+
+def write_markdown(path, report):
+    m = report['machine']
+    res = report['results']
+    lines = ['# Benchmark report', '',
+             f'Written by `benchmarks/run_benchmarks.py{" --quick" if report["quick"] else ""}'
+             f'` on {m["date"]} (git {m["git"]}).', '',
+             f'Machine: {m["cpu_model"]}, {m["usable_cpus"]} usable of {m["logical_cpus"]} '
+             f'logical CPUs, load average {m["load_average_start"]} at the start and '
+             f'{m.get("load_average_end")} at the end; Linux {m["kernel"]}; Python '
+             f'{m["python"]}, numpy {m["numpy"]}, pinocchio {m["pinocchio"]}, mujoco '
+             f'{m["mujoco"]}, rclpy {m["rclpy"]} ({m["rmw"]}). Medians and p99 from one run '
+             f'on a shared VM: read ratios, not absolute numbers.', '',
+             '## Targets', '']
+    rows = []
+    for t in report['targets']:
+        rows.append([t['name'], t['target'], f'{fmt(t["measured"])} {t["unit"]}',
+                     'pass' if t['passed'] else '**miss**'])
+    lines.append(_table(['measurement', 'target', 'measured', ''], rows))
+    if report['errors']:
+        lines += ['', 'Sections that failed: ' + '; '.join(
+            f'{k}: {v}' for k, v in report['errors'].items())]
+    bounds = bounds_text(res, m)
+    if bounds:
+        lines += ['', '## What bounds the missed targets', '', bounds]
+
+    comp = res.get('compute')
+    if comp:
+        lines += ['', f'## {TITLES["compute"]}', '',
+                  f'One `update` call at a time, {comp["reps"]} calls over 256 random states '
+                  f'near home; timer overhead {comp["timer_overhead_ns"]:.0f} ns. Floor: the '
+                  f'Pinocchio calls the law needs, timed the same way.', '']
+        rows = [[r['law'], fmt(r['median_us']), fmt(r['p99_us']), r['floor_calls'],
+                 fmt(r['floor_median_us']), fmt(r['overhead_us']), fmt(r['ratio_to_floor'])]
+                for r in comp['laws']]
+        lines.append(_table(['law', 'median us', 'p99 us', 'floor: Pinocchio calls',
+                             'floor median us', 'law - floor us', 'ratio'], rows))
+        prof = comp['profiles'].get('osc')
+        if prof:
+            lines += ['', 'Operational-space law, stage medians (us): ' + '; '.join(
+                f'{k} {v:g}' for k, v in prof['stages_us'].items()) + '.', '',
+                'cProfile, share of own time (cProfile inflates small calls): ' + '; '.join(
+                    f'`{f}` {p:g} %' for f, _, p in prof['cprofile_top']) + '.']
+
+    rt = res.get('realtime')
+    if rt:
+        lines += ['', f'## {TITLES["realtime"]}', '',
+                  'Installed `sim_node` (state_rate 1000, timestep 1 ms) and controller '
+                  'processes; a monitor node in the benchmark process takes DDS source '
+                  '(publication) and reception timestamps. Periods on time: gaps between '
+                  'state publications within 0.5-1.5 ms. Commands in time: the command for '
+                  'state k arrived before state k+1 was published. Latency: command received '
+                  '- state published.', '']
+        rows = []
+        for r in rt['runs']:
+            lat = r['latency_ms']
+            rows.append([r['controller'], fmt(r['duration_s']), fmt(r['achieved_rate_hz']),
+                         fmt(r['sim_status_achieved_rate_hz']),
+                         fmt(1000 * r.get('sim_seconds_per_wall_second', 0)),
+                         f'{100 * r.get("periods_on_time", 0):.1f} %',
+                         f'{100 * r.get("commands_in_time", 0):.1f} %',
+                         fmt(lat['median']), fmt(lat['p99']), fmt(lat['max']),
+                         fmt(r['controller_response_ms']['median']),
+                         fmt(r['controller_response_ms']['p99']),
+                         fmt(r['states_without_command']),
+                         ', '.join(f'{k} {100 * v:.0f}%' for k, v in
+                                   r.get('cpu_share', {}).items() if v is not None)])
+        lines.append(_table(['controller', 'window s', 'states/s received',
+                             '/sim/status achieved Hz', 'sim s per wall s x 1000',
+                             'periods on time', 'commands in time', 'latency p50 ms',
+                             'p99 ms', 'max ms', 'controller response p50 ms', 'p99 ms',
+                             'states without command', 'CPU (1 core = 100 %)'], rows))
+        q = rt.get('unmonitored')
+        if q:
+            lines += ['', f'Without a reader on the loop topics (rate from /sim/status, '
+                          f'{q["controller"]}, {fmt(q["duration_s"])} s): '
+                          f'{fmt(q["achieved_rate_hz"])} periods/s, /sim/status achieved_rate '
+                          f'median {fmt(q["sim_status_achieved_rate"]["median"])} Hz; CPU '
+                      + ', '.join(f'{k} {100 * v:.0f} %' for k, v in q['cpu_share'].items()
+                                  if v is not None)
+                      + f'; last status: "{q["sim_status_message"]}".']
+        for r in rt['runs']:
+            for name, prof in r.get('profiles', {}).items():
+                lines += ['', _profile_md(f'{r["controller"]} run, {name} process', prof)]
+            if r.get('sim_status_message'):
+                lines += ['', f'Last /sim/status message ({r["controller"]} run): '
+                              f'"{r["sim_status_message"]}"']
+
+    ls = res.get('lockstep')
+    if ls:
+        lines += ['', f'## {TITLES["lockstep"]}', '',
+                  'The sim steps only when the command for its last state arrives '
+                  '(joint_pid_controller, pd_gravity): control cycles per wall second.', '']
+        rows = [[f'one process, {r["executor"]} executor', fmt(r['cycles_per_s']),
+                 fmt(r['duration_s']),
+                 ', '.join(f'{100 * v:.0f}%' for v in r.get('cpu_share', {}).values()
+                           if v is not None)]
+                for r in ls['one_process']]
+        c = ls['cross_process']
+        rows.append(['across processes (sim_node + joint_pid_controller)',
+                     fmt(c['cycles_per_s']), fmt(c['duration_s']),
+                     ', '.join(f'{k} {100 * v:.0f}%' for k, v in c.get('cpu_share', {}).items()
+                               if v is not None)])
+        lines.append(_table(['setup', 'cycles/s', 'window s', 'CPU'], rows))
+        for r in ls['one_process']:
+            for name, prof in r.get('profiles', {}).items():
+                lines += ['', _profile_md(f'lockstep {name} ({r["executor"]} executor)', prof)]
+        for name, prof in c.get('profiles', {}).items():
+            lines += ['', _profile_md(f'lockstep across processes, {name} process', prof)]
+
+    d = res.get('direct')
+    if d:
+        lines += ['', f'## {TITLES["direct"]}', '',
+                  f'`robot_sim_py.direct_loop.run` on the panda (1 ms step), runs of '
+                  f'{d["duration_s"]:g} s of sim time: median run, all runs together, best '
+                  f'run; per-cycle split of the median run from the loop\'s own timers.', '']
+        rows = [[r['law'], 'yes' if r['record'] else 'no', fmt(r['cycles_per_s']),
+                 fmt(r['cycles_per_s_overall']), fmt(r['cycles_per_s_max']),
+                 fmt(r['law_us']), fmt(r['sim_step_us']), fmt(r['loop_us'])]
+                for r in d['rows']]
+        lines.append(_table(['law', 'recording', 'cycles/s (median run)', 'overall',
+                             'best run', 'law us/cycle', 'sim step us/cycle',
+                             'loop us/cycle'], rows))
+
+    f = res.get('fidelity')
+    if f:
+        lines += ['', f'## {TITLES["fidelity"]}', '',
+                  'Direct loop on the panda (1 ms), controller model exact. "info" rows show '
+                  'an approximation\'s size (no tolerance applies).', '']
+        rows = []
+        for r in f['rows']:
+            tol = (f'{fmt(100 * r["tolerance"])} %' if r['tolerance_kind'] == 'relative'
+                   else fmt(r['tolerance'])) if r['passed'] is not None else '-'
+            rows.append([r['controller'], r['scenario'], r['quantity'],
+                         f'{r["analytic"]:.6g}', f'{r["measured"]:.6g}',
+                         fmt(r['relative_deviation']) if r['relative_deviation'] is not None
+                         else fmt(r['deviation']), tol,
+                         {True: 'pass', False: '**miss**', None: 'info'}[r['passed']],
+                         r['note']])
+        lines.append(_table(['controller (law)', 'scenario', 'quantity', 'analytic',
+                             'measured', 'deviation (rel.)', 'tolerance', '', 'basis'], rows))
+    with open(path, 'w') as fh:
+        fh.write('\n'.join(lines) + '\n')
+
+
+def print_summary(report):
+    print('\n== Results')
+    w = max([len(t['name']) for t in report['targets']] + [20])
+    for t in report['targets']:
+        flag = 'pass' if t['passed'] else 'MISS'
+        print(f'  {t["name"]:{w}s}  target {t["target"]:>22s}  measured '
+              f'{fmt(t["measured"]):>10s} {t["unit"]:9s} {flag}')
+    if report['errors']:
+        print('  failed sections: ' + ', '.join(report['errors']))
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    machine = machine_facts()
+    print(f'benchmarks on {machine["cpu_model"]} ({machine["usable_cpus"]} cores, load '
+          f'{machine["load_average_start"]}), python {machine["python"]}, '
+          f'{"quick" if args.quick else "full"} run', flush=True)
+
+    def log(text):
+        print(text, flush=True)
+
+    t0 = time.monotonic()
+    try:
+        results, errors = run_sections(args, log)
+    except (KeyboardInterrupt, Terminated):
+        print('\ninterrupted: every started process was stopped; no report written')
+        return 130
+    machine['load_average_end'] = [round(x, 2) for x in os.getloadavg()]
+    report = {'machine': machine, 'quick': args.quick, 'sections': args.only or list(SECTIONS),
+              'wall_time_s': round(time.monotonic() - t0, 1), 'results': results,
+              'errors': errors}
+    report['targets'] = all_targets(results)
+    os.makedirs(args.out, exist_ok=True)
+    jpath = os.path.join(args.out, 'benchmark.json')
+    mpath = os.path.join(args.out, 'benchmark.md')
+    with open(jpath, 'w') as fh:
+        json.dump(report, fh, indent=1, default=float)
+        fh.write('\n')
+    write_markdown(mpath, report)
+    print_summary(report)
+    print(f'\nwrote {jpath} and {mpath} ({report["wall_time_s"]:.0f} s)')
+    return 1 if errors else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
