@@ -2,8 +2,10 @@
 
 Each law is timed one ``update`` call at a time (``time.perf_counter_ns``) over a set of
 random states near home (so no cache is warmer than in a real loop), with monotonically
-increasing time. The floor of a law is the bare Pinocchio calls it cannot avoid, timed the
-same way on the same states: the difference is the Python/numpy cost of the law itself.
+increasing time, in blocks of 200 calls interleaved with the other laws (round robin), so
+that the ratios between laws come from the same machine conditions. The floor of a law is
+the bare Pinocchio calls it cannot avoid, timed the same way on the same states: the
+difference is the Python/numpy cost of the law itself.
 """
 
 import gc
@@ -147,33 +149,45 @@ def run(quick=False, log=print):
     states = _states(robot, 256, rng)
     floors = _floors(robot)
     laws, _ = _laws(robot)
-    empty = _time_calls(lambda k, s: None, states, reps)
-    floor_stats = {}
+    # Every law and floor is timed in interleaved blocks (round robin), so that a change
+    # in the machine's load during the section affects them all alike.
+    items = [('empty', None, lambda k, s: None)]
     for key, (desc, fn) in floors.items():
-        if fn is None:
-            floor_stats[key] = (desc, None)
-            continue
-        fn(states[0].q, states[0].dq)
-        ns = _time_calls(lambda k, s: fn(s.q, s.dq), states, reps)
-        floor_stats[key] = (desc, stats(ns, 1e-3))
-    rows = []
-    gc_was = gc.isenabled()
+        if fn is not None:
+            fn(states[0].q, states[0].dq)
+            items.append((('floor', key), None, lambda k, s, fn=fn: fn(s.q, s.dq)))
     for name, floor, factory in laws:
         law, ref, wrench = factory()
         law.reset(states[0])
         dt = 1e-3
+        clock = [0]
 
-        def call(k, s, law=law, ref=ref, wrench=wrench):
-            law.update((k + 1) * dt, s, ref, wrench)
+        def call(k, s, law=law, ref=ref, wrench=wrench, clock=clock):
+            clock[0] += 1
+            law.update(clock[0] * dt, s, ref, wrench)
 
         call(0, states[0])
-        gc.disable()
-        try:
-            ns = _time_calls(call, states, reps)
-        finally:
-            if gc_was:
-                gc.enable()
-        st = stats(ns, 1e-3)
+        items.append((('law', name), floor, call))
+    block = 200
+    samples = {key: [] for key, _, _ in items}
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for b in range(max(1, reps // block)):
+            for key, _, fn in items:
+                samples[key].append(_time_calls(fn, states[(b * 7) % len(states):] + states,
+                                                block))
+    finally:
+        if gc_was:
+            gc.enable()
+    empty = np.concatenate(samples['empty'])
+    floor_stats = {}
+    for key, (desc, fn) in floors.items():
+        st = stats(np.concatenate(samples[('floor', key)]), 1e-3) if fn is not None else None
+        floor_stats[key] = (desc, st)
+    rows = []
+    for name, floor, _ in laws:
+        st = stats(np.concatenate(samples[('law', name)]), 1e-3)
         fdesc, fst = floor_stats[floor]
         row = {'law': name, 'median_us': st['median'], 'p99_us': st['p99'],
                'floor_calls': fdesc,
