@@ -579,6 +579,7 @@ class Run:
         self.nodes = []
         self.failure = None
         self.shutdown_errors = {}
+        self.spin_errors = []
         self.from_source = bool(args.from_source)
         self.t_start = None
         self.t_end = None
@@ -609,7 +610,10 @@ class Run:
                                             for c in self.children.children))
 
     def check(self):
-        """Raise LaunchError if a child died."""
+        """Raise LaunchError if a child died or a callback of this process raised."""
+        if self.spin_errors:
+            raise LaunchError(f'a callback in this process raised (the executor stopped): '
+                              f'{self.spin_errors[0]}')
         dead = self.children.dead()
         if dead is not None and not self.children.expected_exit:
             code = dead.poll()
@@ -725,13 +729,17 @@ def make_executor(kind, context):
     return SingleThreadedExecutor(context=context)
 
 
-def _spin(executor, stop):
+def _spin(executor, stop, errors):
+    """Spin until ``stop`` is set; an exception from a callback is kept in ``errors``."""
+    import traceback
     from rclpy.executors import ExternalShutdownException
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.05)
     except (ExternalShutdownException, KeyboardInterrupt):
         pass
+    except Exception as err:        # a node's callback raised: the run cannot go on
+        errors.append(f'{type(err).__name__}: {err}\n{traceback.format_exc(limit=-4)}')
 
 
 def finish(run, log, recording, kinematics, effort_limit, out=sys.stdout):
@@ -822,7 +830,8 @@ def execute(args, plan, run_dir, out=sys.stdout):
             run.nodes = make_nodes(plan, ctx)
             for n in run.nodes:
                 executor.add_node(n)
-        spinner = threading.Thread(target=_spin, args=(executor, stop), daemon=True)
+        spinner = threading.Thread(target=_spin, args=(executor, stop, run.spin_errors),
+                                   daemon=True)
         spinner.start()
         run.wait_for_graph(conductor)
         run.scenario_loop(conductor)

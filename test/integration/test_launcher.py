@@ -3,8 +3,13 @@
 Each test starts the launcher as a subprocess (on this session's ROS_DOMAIN_ID, localhost
 only) with the joint_step scenario in lockstep: hold 1 s, then joints 1, 4 and 7 step by
 0.2 rad, so the largest joint error of the run is the step itself, 0.2 sqrt(3) rad (the
-joints have not moved yet at the first state after the step). Run `scripts/setup.sh` first
-so that the installed executables are current (else the launcher runs the source tree).
+joints have not moved yet at the first state after the step). Under computed torque with
+the controller's exact model and its default gains (kp = w^2, kd = 2 w, w = 20 rad/s) each
+joint error obeys e'' + 2 w e' + w^2 e = 0 (seed 002, Modern Robotics 11.4.1): critically
+damped, e = e0 (1 + w t) exp(-w t), so no overshoot and a 2 % settling time where
+(1 + w t) exp(-w t) = 0.02, w t = 5.834, i.e. 0.292 s (plus about one 1 ms sample of delay).
+Run `scripts/setup.sh` first so that the installed executables are current (else the
+launcher runs the source tree).
 """
 
 import json
@@ -21,13 +26,16 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 LAUNCH = os.path.join(ROOT, 'scripts', 'launch.py')
 STEP_NORM = 0.2 * math.sqrt(3)
+W_N = 20.0
+SETTLING = 5.834 / W_N      # (1 + x) exp(-x) = 0.02
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def launch(run_dir, *extra, duration=1.8):
     cmd = [sys.executable, LAUNCH, '--scenario', 'joint_step', '--lockstep', '--only-used',
-           '--duration', str(duration), '--run-dir', str(run_dir), *extra]
+           '--controller', 'computed_torque_controller', '--duration', str(duration),
+           '--run-dir', str(run_dir), *extra]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, cwd=ROOT)
 
@@ -76,16 +84,19 @@ def check_outputs(run_dir, out):
             'error.png', 'efforts.png'} <= files, files
     res = json.load(open(os.path.join(run_dir, 'results.json')))
     [c] = res['controllers']
-    assert c['controller'] == 'joint_pid_controller' and c['steps'] == 1
+    assert c['controller'] == 'computed_torque_controller' and c['steps'] == 1
     assert c['max'] == pytest.approx(STEP_NORM, rel=0.02)
     assert 0.0 < c['rms'] < c['max'] and c['samples'] > 1000
-    assert 0.05 < c['settling_time'] < 0.8          # the step happens 0.8 s before the end
+    assert c['overshoot'] < 0.5
+    assert c['settling_time'] == pytest.approx(SETTLING, rel=0.05)
+    assert abs(c['steady_state_error']) < 1e-4
     assert c['loop_rate'] > 0.0
-    assert 'joint_pid_controller' in open(os.path.join(run_dir, 'results.md')).read()
-    assert 'joint_pid_controller' in out and 'overshoot' in out
+    assert 'computed_torque_controller' in open(os.path.join(run_dir, 'results.md')).read()
+    assert 'computed_torque_controller' in out and 'overshoot' in out
     topics = read_topics(os.path.join(run_dir, 'recording.mcap'))
     for t in ('/joint_states', '/joint_reference', '/joint_commands', '/clock',
-              '/joint_pid_controller/controller_state', '/sim/status', '/active_controller'):
+              '/computed_torque_controller/controller_state', '/sim/status',
+              '/active_controller'):
         assert topics.get(t, (None, 0))[1] > 0, (t, topics)
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', DeprecationWarning)

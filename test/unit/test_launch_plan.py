@@ -115,7 +115,8 @@ def test_child_environment_is_localhost_only_unless_the_user_chose():
 def test_demo_defaults_yield_to_the_users_arguments():
     demo = load('demo')
     assert demo.demo_args([]) == ['--scenario', 'joint_step', '--controller',
-                                  'computed_torque_controller']
-    assert demo.demo_args(['--scenario', 'tour']) == ['--scenario', 'tour']
-    assert demo.demo_args(['--controller=joint_pid_controller', '--lockstep']) == [
-        '--scenario', 'joint_step', '--controller=joint_pid_controller', '--lockstep']
+                                  'computed_torque_controller', '--lockstep']
+    assert demo.demo_args(['--scenario', 'tour']) == ['--lockstep', '--scenario', 'tour']
+    assert demo.demo_args(['--controller=joint_pid_controller', '--real-time']) == [
+        '--scenario', 'joint_step', '--controller=joint_pid_controller', '--real-time']
+    launch.parser().parse_args(demo.demo_args(['--real-time']))     # no flag conflict

@@ -432,6 +432,8 @@ def _fmt(value, scale=1.0, digits=3):
         return '-'
     if math.isinf(value):
         return 'not settled' if value > 0 else '-inf'
+    if abs(value * scale) < 1e-9:
+        return '0'
     return f'{value * scale:.{digits}g}'
 
 
