@@ -106,6 +106,8 @@ class TaskControllerNode(ControllerNode):
         self._fallback_ref = None
         self._wrench_t = None
         self._wrench_timeout = 0.0
+        self._t_start = None
+        self._fallback_quiet = False
         self.holding_without_wrench = False
         self.wrench_holds = 0
         super().__init__(node_name, **kwargs)
@@ -208,8 +210,9 @@ class TaskControllerNode(ControllerNode):
     def motion_gains(self, values, m=None):
         """Task gains ``(kp, kd)``, each shape (m,), from the motion-gain parameters."""
         m = self.task_dim(values) if m is None else m
+        kp, kd = self.axis_vector(values, 'kp', m), self.axis_vector(values, 'kd', m)
         if values['gain_mode'] == 'explicit':
-            return self.axis_vector(values, 'kp', m), self.axis_vector(values, 'kd', m)
+            return kp, kd
         w, zeta = float(values['natural_frequency']), float(values['damping_ratio'])
         return np.full(m, w * w), np.full(m, 2.0 * zeta * w)
 
@@ -295,29 +298,46 @@ class TaskControllerNode(ControllerNode):
             self._wrench_t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
     def wrench_problem(self, t):
-        """Why the measured wrench cannot be used at state time ``t`` (None if it can)."""
+        """Why the measured wrench cannot be used at state time ``t`` (None if it can).
+
+        Returns '' (no reason to warn about) while no wrench has arrived yet but the
+        activation is less than ``wrench_timeout`` old: the sim publishes a state's wrench
+        just after the state, so the first cycle of a fresh node has none yet.
+        """
+        timeout = self._wrench_timeout
         if self._wrench_raw is None:
-            return f'no measured wrench on {self.resolve_topic_name(names.WRENCH)} yet'
+            if self._t_start is not None and t - self._t_start <= timeout:
+                return ''
+            return f'no measured wrench on {self.resolve_topic_name(names.WRENCH)}'
         age = t - self._wrench_t
-        if age > self._wrench_timeout:
-            return (f'the measured wrench is {age:.3f} s old (wrench_timeout = '
-                    f'{self._wrench_timeout:g} s)')
+        if age > timeout:
+            return f'the measured wrench is {age:.3f} s old (wrench_timeout = {timeout:g} s)'
         return None
 
     def _hold_without_wrench(self, state, why):
+        if not why:
+            # Waiting for the first wrench just after the activation: hold, quietly.
+            fallback = self._fallback_law()
+            if not self._fallback_quiet:
+                self._fallback_quiet = True
+                fallback.reset(state)
+            return fallback.update(state.t, state, self.hold_reference(state), _NO_WRENCH)
         if not self.holding_without_wrench:
             self.holding_without_wrench = True
             self.wrench_holds += 1
             self.get_logger().warning(
                 f'{why}: {self.get_parameter("law").value} needs it; holding the measured EE '
                 f'pose with motion control only until a fresh wrench arrives')
-            if self._fallback is None:
-                self._fallback = self.make_fallback_law(self.params.values(), self.model)
-            self._fallback.reset(state)
+            self._fallback_law().reset(state)
             pose = self.model.dyn.ee_pose(state.q)
             self._fallback_ref = TaskReference(position=pose.translation.copy(),
                                                rotation=pose.rotation.copy())
         return self._fallback.update(state.t, state, self._fallback_ref, _NO_WRENCH)
+
+    def _fallback_law(self):
+        if self._fallback is None:
+            self._fallback = self.make_fallback_law(self.params.values(), self.model)
+        return self._fallback
 
     # -- the control cycle ------------------------------------------------------------------
 
@@ -334,6 +354,8 @@ class TaskControllerNode(ControllerNode):
         if self.cycles == 0:
             # First cycle since the activation: the posture is the configuration measured
             # at the activation until a /joint_reference arrives (set-point hand-over).
+            self._t_start = state.t
+            self._fallback_quiet = False
             self.posture = None
             self._posture_new = None
             if not self.is_joint_law(law):
@@ -350,11 +372,12 @@ class TaskControllerNode(ControllerNode):
         if self.needs_wrench(law):
             why = self.wrench_problem(state.t)
             if why is not None:
-                u = self._hold_without_wrench(state, why)
-                return self._checked(u)
+                return self._checked(self._hold_without_wrench(state, why))
+            if self.holding_without_wrench or self._fallback_quiet:
+                self._fallback_quiet = False
+                law.reset(state)
             if self.holding_without_wrench:
                 self.holding_without_wrench = False
-                law.reset(state)
                 self.get_logger().info('a fresh measured wrench arrived: the law restarts '
                                        'from the measured state')
         return self._checked(law.update(state.t, state, self._reference, wrench))
