@@ -580,6 +580,7 @@ class Run:
         self.failure = None
         self.shutdown_errors = {}
         self.spin_errors = []
+        self.pushes = []
         self.from_source = bool(args.from_source)
         self.t_start = None
         self.t_end = None
@@ -699,6 +700,7 @@ class Run:
                     active = arg
                 else:
                     futures.append(('push', conductor.push_async(arg)))
+                    self.pushes.append((log.sim_time, log.sim_time + arg['duration']))
             for item in list(futures):
                 what, fut = item
                 if fut.done():
@@ -751,7 +753,7 @@ def finish(run, log, recording, kinematics, effort_limit, out=sys.stdout):
     t1 = run.t_end if run.t_end is not None else (data.t[-1] if data.t.size else t0)
     windows = res.active_windows(data, t0, t1)
     results = res.evaluate(data, plan.scenario.kind, effort_limit, kinematics, t0, t1,
-                           windows)
+                           windows, run.pushes)
     table = res.format_table(results) if results else (
         'no controller was active long enough to measure anything\n')
     notes = res.notes(results, plan.scenario.kind) if results else []

@@ -140,8 +140,8 @@ def cartesian_kinematics(q):
     return np.asarray(q, dtype=float)[:3], np.eye(3)
 
 
-def task_run(frame='world'):
-    t = np.arange(0.0, 2.0, DT)
+def task_run(frame='world', t_end=2.0):
+    t = np.arange(0.0, t_end, DT)
     p_ref = np.array([0.4, 0.0, 0.3])
     offset = np.array([1e-3, 0.0, 2e-3])
     d = RunData(joint_names=['x', 'y', 'z'], t=t, q=np.tile(p_ref - offset, (t.size, 1)),
@@ -212,3 +212,31 @@ def test_table_markdown_and_json():
     assert doc['controllers'][0]['overshoot'] == pytest.approx(rs[0].overshoot)
     assert doc['controllers'][1]['settling_time'] == 'inf'
     assert doc['controllers'][1]['overshoot'] is None
+
+
+def test_push_recovery_is_a_second_order_error_response():
+    """Pushed along y until t = 1 s, the EE returns with the zeta = 0.5 error response."""
+    d = task_run(t_end=3.5)         # the response decays to 1e-7 m by the end
+    d.task_motion_axes[:] = True
+    d.task_wrench[:] = 0.0
+    d.wrench[:] = 0.0
+    t = d.t
+    p_ref = d.task_position[0]
+    q = np.tile(p_ref, (t.size, 1))
+    push = (t >= 0.8) & (t < 1.0)
+    q[push, 1] += 0.01 * (t[push] - 0.8) / 0.2           # displaced while pushed
+    after = t >= 1.0
+    q[after, 1] += second_order_error(t[after] - 1.0) * 0.01 / E0
+    d.q = q
+    d.active_events = [(0.0, 'impedance_controller')]
+    [r] = res.evaluate(d, 'task', None, cartesian_kinematics, disturbances=[(0.8, 1.0)])
+    assert r.pushes == 1 and r.steps == 0
+    overshoot = 100 * math.exp(-math.pi * ZETA / math.sqrt(1 - ZETA ** 2))
+    assert r.overshoot == pytest.approx(overshoot, rel=2e-3)
+    envelope = math.log(1 / (0.02 * math.sqrt(1 - ZETA ** 2))) / (ZETA * WN)
+    half_period = math.pi / (WN * math.sqrt(1 - ZETA ** 2))
+    assert envelope - half_period < r.settling_time <= envelope + DT
+    assert r.max == pytest.approx(0.01) and abs(r.steady_state_error) < 1e-7
+    # without the push the same run has no response to analyse
+    [r] = res.evaluate(d, 'task', None, cartesian_kinematics)
+    assert r.pushes == 0 and r.overshoot is None

@@ -13,8 +13,9 @@ metrics of :mod:`robot_control_py.metrics` (seed 002, Modern Robotics 11.2.1: ov
 * overshoot, settling time and steady-state error are defined for step responses: for every
   jump of the joint set-point inside a window, on each joint that jumped, from the jump to
   the next jump or the end of the window; the table shows the worst joint and step. Without
-  a step the steady-state error is the mean error over the final rest (set-point at rest),
-  and overshoot / settling are not defined (None);
+  a step but with an external push (impedance), the same metrics describe the recovery from
+  the end of the push. Otherwise the steady-state error is the mean error over the final
+  rest (set-point at rest), and overshoot / settling are not defined (None);
 * saturation time: the time with at least one applied joint torque at its effort limit
   (``|tau_i| >= (1 - 1e-3) tau_max,i``, from /joint_states);
 * loop rate: the median of the controller's own ``loop_rate`` (ControllerState), Hz, and
@@ -38,6 +39,8 @@ from . import metrics
 SATURATION_MARGIN = 1e-3
 #: Shortest window (s) that gets metrics.
 MIN_WINDOW = 0.05
+#: A push recovery starts at the largest error within this many s after the push ends.
+PEAK_SEARCH = 0.5
 
 
 @dataclass
@@ -74,6 +77,8 @@ class ControllerResult:
         Force error on force-controlled axes, N.
     steps : int
         Number of set-point steps analysed.
+    pushes : int
+        Number of push recoveries analysed (when there are no steps).
     samples : int
         Joint-state samples in the window.
     """
@@ -97,6 +102,7 @@ class ControllerResult:
     force_rms: Optional[float] = None
     force_max: Optional[float] = None
     steps: int = 0
+    pushes: int = 0
     samples: int = 0
     windows: List[tuple] = field(default_factory=list)
 
@@ -279,25 +285,36 @@ def _norm_stats(e):
     return float(np.sqrt(np.mean(n ** 2))), float(n.max())
 
 
-def _step_stats(data, e_joint, windows):
-    """Worst overshoot, settling time and |e_ss| over the steps inside ``windows``."""
-    steps = step_times(data)
-    bounds = [s[0] for s in steps]
+def _response_stats(data, e, starts, windows):
+    """Worst overshoot, settling time and |e_ss| over the responses inside ``windows``.
+
+    Parameters
+    ----------
+    e : ndarray, shape (N, m)
+        Error at the joint-state times.
+    starts : list of (float, ndarray of bool (m,) or None)
+        Start time of each response and the columns to analyse; None = every column that
+        moves by at least 10 % of the largest movement (a disturbance response).
+    """
     over, settle, ess, count = [], [], [], 0
-    for k, (ts, joints) in enumerate(steps):
+    for k, (ts, cols) in enumerate(starts):
         win = next(((t0, t1) for _, t0, t1 in windows if t0 <= ts < t1), None)
         if win is None:
             continue
-        t_stop = min(win[1], bounds[k + 1] if k + 1 < len(bounds) else math.inf)
+        t_stop = min(win[1], starts[k + 1][0] if k + 1 < len(starts) else math.inf)
         sel = (data.t >= ts) & (data.t < t_stop)
         if sel.sum() < 3:
             continue
-        t = data.t[sel]
-        e = e_joint[sel][:, joints]
-        if not np.isfinite(e).all():
+        t, ek = data.t[sel], e[sel]
+        if not np.isfinite(ek).all():
+            continue
+        if cols is None:
+            span = np.abs(ek[0] - metrics.steady_state_error(ek))
+            cols = span >= 0.1 * span.max() if span.max() > 0 else span > 0
+        if not np.any(cols):
             continue
         try:
-            m = metrics.step_metrics(t - t[0], e)
+            m = metrics.step_metrics(t - t[0], ek[:, cols])
         except ValueError:
             continue
         count += 1
@@ -307,6 +324,15 @@ def _step_stats(data, e_joint, windows):
     if not count:
         return None, None, None, 0
     return float(max(over)), float(max(settle)), float(max(ess)), count
+
+
+def _peak_time(data, e, t0, t1):
+    """Time of the largest error norm in ``[t0, t1]`` (``t0`` if there are no samples)."""
+    sel = (data.t >= t0) & (data.t <= t1)
+    if not sel.any():
+        return t0
+    n = np.linalg.norm(np.nan_to_num(e[sel]), axis=1)
+    return float(data.t[sel][int(np.argmax(n))])
 
 
 def _reference_motion(data, kind):
@@ -347,7 +373,7 @@ def _rest_ess(data, e, windows, kind, min_rest=0.2):
 
 
 def evaluate(data, kind='joint', effort_limit=None, kinematics=None, t_start=-math.inf,
-             t_end=math.inf, windows=None):
+             t_end=math.inf, windows=None, disturbances=()):
     """Per-controller results of a run.
 
     Parameters
@@ -363,6 +389,11 @@ def evaluate(data, kind='joint', effort_limit=None, kinematics=None, t_start=-ma
         Sim-time span of the scenario, s.
     windows : list of (str, float, float), optional
         Default :func:`active_windows`.
+    disturbances : list of (float, float)
+        Sim-time spans of external pushes: without set-point steps, overshoot, settling
+        time and steady-state error describe the recovery from the largest error (within
+        ``PEAK_SEARCH`` s after the push ends), on the axes that move by at least 10 % of
+        the largest movement.
 
     Returns
     -------
@@ -397,14 +428,18 @@ def evaluate(data, kind='joint', effort_limit=None, kinematics=None, t_start=-ma
             r.ee_rms, r.ee_max = _norm_stats(e_ee[sel])
         if kind == 'joint':
             r.error_unit, r.rms, r.max = 'rad', r.joint_rms, r.joint_max
-            r.overshoot, r.settling_time, r.steady_state_error, r.steps = _step_stats(
-                data, e_joint, wins)
-            if r.steps == 0:
-                r.steady_state_error = _rest_ess(data, e_joint, wins, kind)
+            r.overshoot, r.settling_time, r.steady_state_error, r.steps = _response_stats(
+                data, e_joint, step_times(data), wins)
         else:
             r.error_unit, r.rms, r.max = 'm', r.ee_rms, r.ee_max
-            if e_ee is not None:
-                r.steady_state_error = _rest_ess(data, e_ee, wins, kind)
+        e = e_joint if kind == 'joint' else e_ee
+        if r.steps == 0 and e is not None and disturbances:
+            starts = [(_peak_time(data, e, t0, t1 + PEAK_SEARCH), None)
+                      for t0, t1 in disturbances]
+            r.overshoot, r.settling_time, r.steady_state_error, r.pushes = _response_stats(
+                data, e, starts, wins)
+        if r.steps == 0 and r.pushes == 0 and e is not None:
+            r.steady_state_error = _rest_ess(data, e, wins, kind)
         if r.rms is None:
             r.rms = r.max = math.nan
         fsel = _mask(ft, wins) & fany
@@ -496,8 +531,11 @@ def to_json(results, **extra):
 def notes(results, kind):
     """Short explanation lines printed under the table."""
     u = 'joint error norm (mrad)' if kind == 'joint' else 'EE position error (mm)'
-    lines = [f'errors: {u}; overshoot and 2% settling time of set-point steps (seed 002), '
-             f'worst joint; e_ss: worst joint/axis at the end']
+    what = ('set-point steps' if any(r.steps for r in results) else
+            'the recovery after a push' if any(r.pushes for r in results) else
+            'set-point steps (none here)')
+    lines = [f'errors: {u}; overshoot and 2% settling time of {what} (seed 002), worst '
+             f'{"joint" if kind == "joint" else "axis"}; e_ss: worst joint/axis at the end']
     for r in results:
         extra = []
         if kind == 'joint' and r.ee_rms is not None:
