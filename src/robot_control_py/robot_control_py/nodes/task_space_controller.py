@@ -65,7 +65,8 @@ class TaskSpaceController(TaskControllerNode):
         p.declare_float_array(
             'ki', [0.0], 0.0, 1e8,
             'Integral gain of the task servo per axis, 1/s^3 (both gain modes; 0 = none). '
-            "The error dynamics are then third order: keep ki < kd kp (Routh-Hurwitz).",
+            'The error dynamics are then third order: ki at or above kd kp (Routh-Hurwitz, '
+            'seed 002) is refused.',
             lengths=(1, 3, 6), group='law')
         p.declare_float_array(
             'i_max', [0.0], 0.0, 1e6,
