@@ -132,6 +132,49 @@ def machine_facts():
     }
 
 
+def _cpu_times():
+    with open('/proc/stat') as f:
+        fields = [int(x) for x in f.readline().split()[1:]]
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)       # idle + iowait
+    steal = fields[7] if len(fields) > 7 else 0
+    return sum(fields[:8]), idle, steal
+
+
+def machine_busy(interval=1.0):
+    """How busy the whole machine is right now (before a section starts its work).
+
+    Returns
+    -------
+    dict
+        ``busy``: fraction of all CPUs not idle over ``interval`` s (every process, this
+        one included, which is idle while it waits here); ``steal``: fraction stolen by the
+        hypervisor; ``load_average``: the 1, 5 and 15 min load averages.
+    """
+    try:
+        t0, i0, s0 = _cpu_times()
+        time.sleep(interval)
+        t1, i1, s1 = _cpu_times()
+    except (OSError, ValueError, IndexError):
+        return {'busy': None, 'steal': None,
+                'load_average': [round(x, 2) for x in os.getloadavg()]}
+    dt = max(t1 - t0, 1)
+    return {'busy': round(1.0 - (i1 - i0) / dt, 3), 'steal': round((s1 - s0) / dt, 3),
+            'load_average': [round(x, 2) for x in os.getloadavg()]}
+
+
+def wait_until_quiet(limit, timeout, log=print):
+    """Wait up to ``timeout`` s until the machine is less than ``limit`` busy."""
+    deadline = time.monotonic() + timeout
+    state = machine_busy()
+    while state['busy'] is not None and state['busy'] > limit and \
+            time.monotonic() < deadline:
+        log(f'  machine {100 * state["busy"]:.0f} % busy (other work): waiting for it to '
+            f'drop below {100 * limit:.0f} % ...')
+        time.sleep(4.0)
+        state = machine_busy()
+    return state
+
+
 # ---------------------------------------------------------------- ROS environment
 
 def ros_environment(domain_id=None):

@@ -203,21 +203,30 @@ def realtime_unmonitored(context, env, log_dir, controller='joint_pid_controller
                          duration=10.0, log=print):
     """Section 2 without a reader on the loop topics: the rate from /sim/status only.
 
-    The monitor costs the two-core machine about 0.4 core at 1 kHz; this run shows the loop
-    without that load (no latency: that needs the loop topics).
+    The monitor costs the two-core machine about 0.3-0.4 core at 1 kHz; this run shows the
+    loop without that load (no latency: that needs the loop topics). ``controller=None``
+    runs the sim alone (safe hold): its own capacity at 1 kHz.
     """
     children = Children(log_dir)
     monitor = Monitor(context, loop_topics=False)
     result = {'controller': controller}
     try:
         sim = children.start('sim_rt_unmonitored', _sim_cmd(False), env)
-        ctl = children.start(f'{controller}_rt_unmonitored', _controller_cmd(controller), env)
-        monitor.spin_until(_running(monitor, controller), 90.0, children.check_alive,
-                           f'/sim/status to show {controller} commanding')
+        pids = {'sim': sim.pid, 'monitor': os.getpid()}
+        if controller is not None:
+            ctl = children.start(f'{controller}_rt_unmonitored', _controller_cmd(controller),
+                                 env)
+            pids[controller] = ctl.pid
+            monitor.spin_until(_running(monitor, controller), 90.0, children.check_alive,
+                               f'/sim/status to show {controller} commanding')
+        else:
+            monitor.spin_until(lambda: monitor.last_status() is not None, 60.0,
+                               children.check_alive, '/sim/status')
         monitor.spin_for(1.0, children.check_alive)
         st0 = len(monitor.status)
-        cpu = CpuMeter({'sim': sim.pid, controller: ctl.pid, 'monitor': os.getpid()})
-        log(f'  measuring {duration:g} s without a reader on the loop topics ...')
+        cpu = CpuMeter(pids)
+        log(f'  measuring {duration:g} s without a reader on the loop topics'
+            + (' (sim alone) ...' if controller is None else ' ...'))
         monitor.spin_for(duration, children.check_alive)
         result['cpu_share'] = cpu.shares()
         window = monitor.status[st0:]

@@ -41,7 +41,8 @@ import traceback
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402  (puts the source tree on sys.path)
-from common import fmt, machine_facts, ros_environment, stale_installs  # noqa: E402
+from common import fmt, machine_busy, machine_facts, ros_environment, stale_installs, \
+    wait_until_quiet  # noqa: E402
 
 SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity')
 #: Execution order: the pure measurements first, the ROS processes after.
@@ -78,6 +79,9 @@ def parser():
                    help='do not profile missed targets')
     p.add_argument('--realtime-seconds', type=float, default=None,
                    help='measurement window of section 2 (default 15, --quick 3)')
+    p.add_argument('--wait-quiet', type=float, default=0.0, metavar='SECONDS',
+                   help='before each section wait up to SECONDS for the machine to be less '
+                        'than 25 %% busy with other work (default: do not wait)')
     return p
 
 
@@ -125,8 +129,12 @@ def run_ros_sections(which, args, log):
             quiet = ros_loops.realtime_unmonitored(ctx, env, log_dir, 'joint_pid_controller',
                                                    secs, log=log)
             log(f'  -> {quiet["achieved_rate_hz"]:.1f} Hz from /sim/status')
+            log('  [the sim alone, safe hold, no reader on the loop topics]')
+            alone = ros_loops.realtime_unmonitored(ctx, env, log_dir, None,
+                                                   min(secs, 8.0), log=log)
+            log(f'  -> {alone["achieved_rate_hz"]:.1f} Hz from /sim/status')
             main = runs[0]
-            out['realtime'] = {'runs': runs, 'unmonitored': quiet, 'targets': [
+            targets = [
                 {'section': 'realtime', 'name': 'achieved rate at 1 kHz (joint_pid_controller)',
                  'target': f'>= {ros_loops.REALTIME_TARGET_HZ:g} Hz',
                  'measured': main['achieved_rate_hz'], 'unit': 'Hz',
@@ -134,7 +142,9 @@ def run_ros_sections(which, args, log):
                 {'section': 'realtime', 'name': 'state-to-command latency p99 '
                  '(joint_pid_controller)', 'target': f'< {ros_loops.LATENCY_TARGET_MS:g} ms',
                  'measured': main['latency_ms']['p99'], 'unit': 'ms',
-                 'passed': main['latency_ms']['p99'] < ros_loops.LATENCY_TARGET_MS}]}
+                 'passed': main['latency_ms']['p99'] < ros_loops.LATENCY_TARGET_MS}]
+            out['realtime'] = {'runs': runs, 'unmonitored': quiet, 'sim_alone': alone,
+                               'targets': targets}
         if 'lockstep' in which:
             secs = 2.0 if args.quick else 5.0
             one = []
@@ -173,6 +183,12 @@ def run_sections(args, log):
         if name not in which or name in results:
             continue
         log(f'\n== {TITLES[name]}')
+        if args.wait_quiet > 0:
+            before = wait_until_quiet(0.25, args.wait_quiet, log)
+        else:
+            before = machine_busy(0.5)
+        log(f'  machine before the section: {100 * (before["busy"] or 0):.0f} % busy, steal '
+            f'{100 * (before["steal"] or 0):.0f} %, load average {before["load_average"]}')
         t0 = time.monotonic()
         try:
             if name == 'compute':
@@ -193,7 +209,13 @@ def run_sections(args, log):
             errors[name] = f'{type(exc).__name__}: {exc}'
             log(f'  FAILED: {errors[name]}')
             traceback.print_exc()
-        log(f'  ({time.monotonic() - t0:.1f} s)')
+        after = [round(x, 2) for x in os.getloadavg()]
+        for key in ([name] if name in results else []) + (
+                [s for s in ('realtime', 'lockstep') if s in results]
+                if name in ('realtime', 'lockstep') else []):
+            results[key].setdefault('machine_before', before)
+            results[key].setdefault('load_average_after', after)
+        log(f'  ({time.monotonic() - t0:.1f} s; load average after {after})')
     return results, errors
 
 
@@ -283,7 +305,11 @@ def bounds_text(results, machine):
             + (f' Without the monitor\'s reader (about '
                f'{100 * (cpu.get("monitor") or 0):.0f} % of a core) the sim ran '
                f'{fmt(rt["unmonitored"]["achieved_rate_hz"])} periods/s.'
-               if rt.get('unmonitored') else ''))
+               if rt.get('unmonitored') else '')
+            + (f' The sim alone (no controller, no reader) ran '
+               f'{fmt(rt["sim_alone"]["achieved_rate_hz"])} periods/s using '
+               f'{100 * (rt["sim_alone"]["cpu_share"].get("sim") or 0):.0f} % of a core.'
+               if rt.get('sim_alone') else ''))
     ls = results.get('lockstep')
     if ls and any(not t['passed'] for t in ls['targets']):
         one = ls['one_process'][0]
@@ -298,6 +324,17 @@ def bounds_text(results, machine):
             f'publish/take/executor costs in both nodes plus the law and the step; the direct '
             f'loop shows the law and the step alone. CPU use across processes: {cpu_text}.')
     return '\n'.join(out)
+
+
+def _machine_line(section):
+    b = section.get('machine_before')
+    if not b:
+        return []
+    busy = '-' if b['busy'] is None else f'{100 * b["busy"]:.0f} %'
+    steal = '-' if b['steal'] is None else f'{100 * b["steal"]:.0f} %'
+    return ['', f'Machine just before this section: {busy} busy (all CPUs, other work), '
+                f'steal {steal}, load average {b["load_average"]}; after: '
+                f'{section.get("load_average_after")}.']
 
 
 def write_markdown(path, report):
@@ -329,8 +366,9 @@ def write_markdown(path, report):
     if comp:
         lines += ['', f'## {TITLES["compute"]}', '',
                   f'One `update` call at a time, {comp["reps"]} calls over 256 random states '
-                  f'near home; timer overhead {comp["timer_overhead_ns"]:.0f} ns. Floor: the '
-                  f'Pinocchio calls the law needs, timed the same way.', '']
+                  f'near home, in blocks of 200 interleaved with the other laws; timer '
+                  f'overhead {comp["timer_overhead_ns"]:.0f} ns. Floor: the Pinocchio calls '
+                  f'the law needs, timed the same way.'] + _machine_line(comp) + ['']
         rows = [[r['law'], fmt(r['median_us']), fmt(r['p99_us']), r['floor_calls'],
                  fmt(r['floor_median_us']), fmt(r['overhead_us']), fmt(r['ratio_to_floor'])]
                 for r in comp['laws']]
@@ -351,7 +389,7 @@ def write_markdown(path, report):
                   '(publication) and reception timestamps. Periods on time: gaps between '
                   'state publications within 0.5-1.5 ms. Commands in time: the command for '
                   'state k arrived before state k+1 was published. Latency: command received '
-                  '- state published.', '']
+                  '- state published.'] + _machine_line(rt) + ['']
         rows = []
         for r in rt['runs']:
             lat = r['latency_ms']
@@ -380,6 +418,14 @@ def write_markdown(path, report):
                       + ', '.join(f'{k} {100 * v:.0f} %' for k, v in q['cpu_share'].items()
                                   if v is not None)
                       + f'; last status: "{q["sim_status_message"]}".']
+        a = rt.get('sim_alone')
+        if a:
+            lines += ['', f'The sim alone (safe hold, no controller, no reader on the loop '
+                          f'topics, {fmt(a["duration_s"])} s): {fmt(a["achieved_rate_hz"])} '
+                          f'periods/s; CPU '
+                      + ', '.join(f'{k} {100 * v:.0f} %' for k, v in a['cpu_share'].items()
+                                  if v is not None)
+                      + f'; last status: "{a["sim_status_message"]}".']
         for r in rt['runs']:
             for name, prof in r.get('profiles', {}).items():
                 lines += ['', _profile_md(f'{r["controller"]} run, {name} process', prof)]
@@ -391,7 +437,8 @@ def write_markdown(path, report):
     if ls:
         lines += ['', f'## {TITLES["lockstep"]}', '',
                   'The sim steps only when the command for its last state arrives '
-                  '(joint_pid_controller, pd_gravity): control cycles per wall second.', '']
+                  '(joint_pid_controller, pd_gravity): control cycles per wall second.'] \
+            + _machine_line(ls) + ['']
         rows = [[f'one process, {r["executor"]} executor', fmt(r['cycles_per_s']),
                  fmt(r['duration_s']),
                  ', '.join(f'{100 * v:.0f}%' for v in r.get('cpu_share', {}).values()
@@ -414,7 +461,8 @@ def write_markdown(path, report):
         lines += ['', f'## {TITLES["direct"]}', '',
                   f'`robot_sim_py.direct_loop.run` on the panda (1 ms step), runs of '
                   f'{d["duration_s"]:g} s of sim time: median run, all runs together, best '
-                  f'run; per-cycle split of the median run from the loop\'s own timers.', '']
+                  f'run; per-cycle split of the median run from the loop\'s own timers.'] \
+            + _machine_line(d) + ['']
         rows = [[r['law'], 'yes' if r['record'] else 'no', fmt(r['cycles_per_s']),
                  fmt(r['cycles_per_s_overall']), fmt(r['cycles_per_s_max']),
                  fmt(r['law_us']), fmt(r['sim_step_us']), fmt(r['loop_us'])]
