@@ -155,15 +155,17 @@ def rig(ros_context):
 
 def fresh_demand(node, state_msg, wrench=None):
     """What the node's own law demands at its first cycle after an activation at
-    ``state_msg``: a fresh copy of the law (the node's parameters), reset there, holding the
-    measured state (the set-point hand-over), with the measured wrench if it uses one."""
+    ``state_msg``: a fresh copy of the law (the node's parameters), reset there, answering the
+    handed-over set-point (the generator's latest streamed reference, which the node records
+    as ``handover_reference``), with the measured wrench if it uses one."""
     state = RobotState(stamp(state_msg), np.array(state_msg.position),
                        np.array(state_msg.velocity), np.array(state_msg.effort))
     law = node.make_law(node.params.values(), node.model)
     law.reset(state)
     if getattr(node, 'USES_WRENCH', False):
         wrench = np.zeros(6) if wrench is None else wrench
-    return np.asarray(law.update(state.t, state, node.hold_reference(state), wrench))
+    assert node.handover_reference is not None
+    return np.asarray(law.update(state.t, state, node.handover_reference, wrench))
 
 
 def test_switching_through_all_five_controllers_during_a_motion(rig):

@@ -21,11 +21,12 @@ A controller node is a thin rclpy wrapper around one pure control law
   the last command is re-sent for the states in between (zero-order hold).
 * Switching: setting ``active`` true asks the sim (``names.SRV_ACTIVATE``) to apply this
   controller's commands, asynchronously. On success the law is reset from the measured state
-  (integrators zeroed) and the set-point is handed over: until a reference arrives after the
-  activation the node holds the measured configuration, so the first command is what the law
-  demands at zero position error (bumpless). When the sim announces another controller on
-  ``names.ACTIVE_CONTROLLER`` (or ``names.SIM_STATUS``) the node sets its own ``active`` to
-  false and stops commanding.
+  (integrators zeroed) and the set-point is handed over: the latest streamed reference if
+  it is fresh (at most ``HANDOVER_AGE`` old), so a switch during a motion continues it; else
+  the node holds the measured configuration until a reference arrives, so the first command
+  is what the law demands at zero position error (bumpless). When the sim announces another
+  controller on ``names.ACTIVE_CONTROLLER`` (or ``names.SIM_STATUS``) the node sets its own
+  ``active`` to false and stops commanding.
   A refusal or a missing sim sets ``active`` back to false and logs why.
 
 Subclasses declare their law parameters in ``declare_law_parameters`` (with
@@ -60,6 +61,9 @@ from robot_control_py.nodes.params import ParameterTable
 from robot_interfaces_msgs.msg import ControllerState, JointCommand, SimStatus
 from robot_interfaces_msgs.msg import TaskReference as TaskReferenceMsg
 from robot_interfaces_msgs.srv import SwitchController
+
+#: A reference at most this old (s of sim time) at activation is handed over to the new law.
+HANDOVER_AGE = 0.05
 
 #: Task-space axis names of ControllerState for task references.
 TASK_AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
@@ -359,6 +363,7 @@ class ControllerNode(Node):
         self._reference_from_topic = False
         self._reference_t = None        # state time at which it arrived
         self._new_reference = None      # latest valid reference from the topic
+        self.handover_reference = None  # the reference the first command after activation used
         self._new_reference_t = None
         self._wrench_raw = None
         self._t_prev = None
@@ -475,12 +480,25 @@ class ControllerNode(Node):
         with self._lock:
             self.commanding = True
             self._need_reset = True
-            self._new_reference = None
+            self._new_reference = self._handover_candidate()
         prev = res.previous_controller or 'none'
         self.get_logger().info(f'active (previous controller: {prev}); {self.describe_law()}')
         # In lockstep the sim waits for a command for the state it published last: answer it.
         if self._state_msg is not None:
             self._control(self._state_msg)
+
+    def _handover_candidate(self):
+        """The latest reference if it is fresh enough to hand over at activation, else None.
+
+        A set-point streamed up to ``HANDOVER_AGE`` (or ``reference_timeout`` when set) before
+        the activation is taken over, so a controller switched in during a motion continues
+        the motion instead of braking to a hold.
+        """
+        ref, t_ref, t_now = self._new_reference, self._new_reference_t, self._t_state
+        if ref is None or t_ref is None or t_now is None:
+            return None
+        limit = self._reference_timeout if self._reference_timeout > 0.0 else HANDOVER_AGE
+        return ref if 0.0 <= t_now - t_ref <= limit else None
 
     def _refuse_activation(self, why):
         self._activation_pending = False
@@ -725,10 +743,12 @@ class ControllerNode(Node):
             t = state.t
             self._t_state = t
             self._state = state
-            if self._need_reset or (self._t_prev is not None and t < self._t_prev):
+            starting = self._need_reset or (self._t_prev is not None and t < self._t_prev)
+            if starting:
                 if not self._need_reset:
                     self.get_logger().info('sim time went back (reset?): restarting the law '
                                            'from the measured state')
+                    self._new_reference = None
                 self._start(state)
             new = self._new_reference
             if new is not None:
@@ -738,6 +758,9 @@ class ControllerNode(Node):
                 self._reference_t = (t if self._new_reference_t is None
                                      else self._new_reference_t)
                 self._stale_warned = False
+            if starting:
+                # What the first command answers: the streamed set-point or the hold.
+                self.handover_reference = self._reference
             self._check_stale(state)
             rate = self._control_rate
             if rate > 0.0 and self._ztime is not None and t < self._ztime - 1e-9:
@@ -757,7 +780,8 @@ class ControllerNode(Node):
             self._account(msg, state, u)
 
     def _start(self, state):
-        """Bumpless start: reset the law from ``state`` and hold the measured position."""
+        """Bumpless start: reset the law from ``state``; hold the measured position unless a
+        fresh streamed set-point is handed over (see ``_handover_candidate``)."""
         self.law.reset(state)
         self._reference = self.hold_reference(state)
         self._reference_from_topic = False
