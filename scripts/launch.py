@@ -63,6 +63,8 @@ for _c in names.CONTROLLERS:
                         (''.join(w.capitalize() for w in _c.split('_')),
                          ''.join(w.capitalize() for w in _c.split('_')[:-1]) + 'Node'))
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 2, 130, 143
+#: s (wall clock) for the sim to announce a newly activated controller.
+SWITCH_TIMEOUT = 10.0
 
 
 class LaunchError(RuntimeError):
@@ -649,8 +651,9 @@ class Run:
             self.progress.show(f'waiting for {", ".join(missing)[:100]}')
             time.sleep(0.1)
 
-    def wait_active(self, log, controller, timeout=10.0):
+    def wait_active(self, log, controller, timeout=None):
         """Wait until the sim announces ``controller`` as the active one."""
+        timeout = SWITCH_TIMEOUT if timeout is None else timeout
         deadline = time.monotonic() + timeout
         while log.latest['active'] != controller:
             self.check()
@@ -687,7 +690,7 @@ class Run:
         if plan.push is not None:
             pending.append((plan.push['time'], 'push', plan.push))
         pending.sort(key=lambda e: e[0])
-        futures = []
+        futures, expect = [], None
         last_t, last_change = log.sim_time, time.monotonic()
         active = plan.controllers[0]
         while True:
@@ -698,6 +701,7 @@ class Run:
                 if what == 'switch':
                     conductor.activate(arg, check=self.check)
                     active = arg
+                    expect = (arg, time.monotonic() + SWITCH_TIMEOUT)
                 else:
                     futures.append(('push', conductor.push_async(arg)))
                     self.pushes.append((log.sim_time, log.sim_time + arg['duration']))
@@ -709,6 +713,14 @@ class Run:
                     if resp is None or not resp.success:
                         raise LaunchError(f'the sim refused the push: '
                                           f'{getattr(resp, "message", "no answer")}')
+            if expect is not None:
+                if log.latest['active'] == expect[0]:
+                    expect = None
+                elif time.monotonic() > expect[1]:
+                    raise LaunchError(
+                        f'the sim did not make {expect[0]} active within {SWITCH_TIMEOUT:.0f} '
+                        f"s (active: {log.latest['active'] or 'none'}); see the logs in "
+                        f'{self.run_dir}/logs')
             self.progress.show(status_line(plan, t, active, log))
             if t >= plan.duration:
                 break

@@ -531,11 +531,16 @@ def to_json(results, **extra):
 def notes(results, kind):
     """Short explanation lines printed under the table."""
     u = 'joint error norm (mrad)' if kind == 'joint' else 'EE position error (mm)'
-    what = ('set-point steps' if any(r.steps for r in results) else
-            'the recovery after a push' if any(r.pushes for r in results) else
-            'set-point steps (none here)')
-    lines = [f'errors: {u}; overshoot and 2% settling time of {what} (seed 002), worst '
-             f'{"joint" if kind == "joint" else "axis"}; e_ss: worst joint/axis at the end']
+    worst = 'joint' if kind == 'joint' else 'axis'
+    if any(r.steps for r in results):
+        what = f'overshoot, 2% settling time: of the set-point steps (seed 002), worst {worst}'
+    elif any(r.pushes for r in results):
+        what = (f'overshoot, 2% settling time: of the recovery after the push (seed 002), '
+                f'worst {worst}')
+    else:
+        what = 'overshoot, 2% settling time: defined for set-point steps and pushes (none here)'
+    lines = [f'errors: {u}; {what}; e_ss: worst {worst} at the end of each response or of '
+             f'the final rest']
     for r in results:
         extra = []
         if kind == 'joint' and r.ee_rms is not None:
