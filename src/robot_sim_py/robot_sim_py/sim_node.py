@@ -216,9 +216,10 @@ class SimNode(Node):
             ('command_mode', names.EFFORT, _desc(
                 'what JointCommand.data is: effort (N m) or velocity (rad/s, inner servo)', S,
                 ' | '.join(names.COMMAND_MODES))),
-            ('command_timeout', 0.1, _fdesc(
+            ('command_timeout', 0.02, _fdesc(
                 'wall-clock age of the last valid command that trips the safe hold, s '
-                '(real-time mode only)', 0.001, 10.0)),
+                '(real-time mode only; a stale torque is not re-applied for longer)',
+                0.001, 10.0)),
             ('lockstep', False, _desc(
                 'step only when a command for the current state arrives (deterministic)', B)),
             ('surface', 'none', _desc('rigid contact surface', S, ' | '.join(names.SURFACES))),
