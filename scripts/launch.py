@@ -543,6 +543,8 @@ class Progress:
             return
         self._last = now
         if self.tty:
+            import shutil
+            text = text[:max(20, shutil.get_terminal_size().columns - 1)]
             self.stream.write('\r' + text.ljust(self._width))
             self._width = len(text)
         else:
