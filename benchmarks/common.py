@@ -162,6 +162,36 @@ def machine_busy(interval=1.0):
             'load_average': [round(x, 2) for x in os.getloadavg()]}
 
 
+class OtherWork:
+    """Share of the machine used by other processes while a section runs.
+
+    All CPUs' busy time from /proc/stat minus this process's own CPU time and that of its
+    children (``os.times``: children count once they were waited for, which ``Children.stop``
+    does), as a fraction of the CPUs x wall time.
+    """
+
+    def __init__(self):
+        self.t0 = time.monotonic()
+        self.own0 = sum(os.times()[:4])
+        try:
+            self.total0, self.idle0, _ = _cpu_times()
+        except (OSError, ValueError, IndexError):
+            self.total0 = None
+
+    def fraction(self):
+        if self.total0 is None:
+            return None
+        try:
+            total, idle, _ = _cpu_times()
+        except (OSError, ValueError, IndexError):
+            return None
+        tick = os.sysconf('SC_CLK_TCK')
+        busy = ((total - self.total0) - (idle - self.idle0)) / tick
+        own = sum(os.times()[:4]) - self.own0
+        capacity = (time.monotonic() - self.t0) * (os.cpu_count() or 1)
+        return round(max(0.0, busy - own) / capacity, 3) if capacity > 0 else None
+
+
 def wait_until_quiet(limit, timeout, log=print):
     """Wait up to ``timeout`` s until the machine is less than ``limit`` busy."""
     deadline = time.monotonic() + timeout

@@ -41,8 +41,8 @@ import traceback
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402  (puts the source tree on sys.path)
-from common import fmt, machine_busy, machine_facts, ros_environment, stale_installs, \
-    wait_until_quiet  # noqa: E402
+from common import fmt, machine_busy, machine_facts, OtherWork, ros_environment, \
+    stale_installs, wait_until_quiet  # noqa: E402
 
 SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity')
 #: Execution order: the pure measurements first, the ROS processes after.
@@ -144,7 +144,7 @@ def run_ros_sections(which, args, log):
                  'measured': main['latency_ms']['p99'], 'unit': 'ms',
                  'passed': main['latency_ms']['p99'] < ros_loops.LATENCY_TARGET_MS}]
             out['realtime'] = {'runs': runs, 'unmonitored': quiet, 'sim_alone': alone,
-                               'targets': targets}
+                               'targets': targets, 'stale_installs': stale}
         if 'lockstep' in which:
             secs = 2.0 if args.quick else 5.0
             one = []
@@ -162,7 +162,7 @@ def run_ros_sections(which, args, log):
                                              3.0 if args.quick else 8.0, profile=profile,
                                              log=log)
             log(f'  -> across processes: {cross["cycles_per_s"]:,.0f} cycles/s')
-            out['lockstep'] = {'one_process': one, 'cross_process': cross, 'targets': [
+            targets = [
                 {'section': 'lockstep', 'name': 'lockstep, one process (SingleThreadedExecutor)',
                  'target': f'>= {ros_loops.LOCKSTEP_ONE_TARGET:,.0f} cycles/s',
                  'measured': one[0]['cycles_per_s'], 'unit': 'cycles/s',
@@ -170,7 +170,9 @@ def run_ros_sections(which, args, log):
                 {'section': 'lockstep', 'name': 'lockstep, across processes',
                  'target': f'>= {ros_loops.LOCKSTEP_CROSS_TARGET:,.0f} cycles/s',
                  'measured': cross['cycles_per_s'], 'unit': 'cycles/s',
-                 'passed': cross['cycles_per_s'] >= ros_loops.LOCKSTEP_CROSS_TARGET}]}
+                 'passed': cross['cycles_per_s'] >= ros_loops.LOCKSTEP_CROSS_TARGET}]
+            out['lockstep'] = {'one_process': one, 'cross_process': cross,
+                               'stale_installs': stale, 'targets': targets}
     finally:
         rclpy.try_shutdown(context=ctx)
     return out
@@ -190,6 +192,7 @@ def run_sections(args, log):
         log(f'  machine before the section: {100 * (before["busy"] or 0):.0f} % busy, steal '
             f'{100 * (before["steal"] or 0):.0f} %, load average {before["load_average"]}')
         t0 = time.monotonic()
+        other = OtherWork()
         try:
             if name == 'compute':
                 import compute
@@ -210,12 +213,16 @@ def run_sections(args, log):
             log(f'  FAILED: {errors[name]}')
             traceback.print_exc()
         after = [round(x, 2) for x in os.getloadavg()]
+        during = other.fraction()
         for key in ([name] if name in results else []) + (
                 [s for s in ('realtime', 'lockstep') if s in results]
                 if name in ('realtime', 'lockstep') else []):
             results[key].setdefault('machine_before', before)
             results[key].setdefault('load_average_after', after)
-        log(f'  ({time.monotonic() - t0:.1f} s; load average after {after})')
+            results[key].setdefault('other_work_during', during)
+        log(f'  ({time.monotonic() - t0:.1f} s; other processes used '
+            f'{"-" if during is None else f"{100 * during:.0f} %"} of the machine meanwhile; '
+            f'load average after {after})')
     return results, errors
 
 
@@ -327,14 +334,23 @@ def bounds_text(results, machine):
 
 
 def _machine_line(section):
+    out = []
+    if section.get('stale_installs'):
+        out = ['', '**Note:** the installed copies of '
+               + ', '.join(f'`{m}`' for m in section['stale_installs'])
+               + ' differed from the source tree during this run (scripts/setup.sh refreshes '
+                 'them): the processes ran the installed code.']
     b = section.get('machine_before')
     if not b:
-        return []
+        return out
     busy = '-' if b['busy'] is None else f'{100 * b["busy"]:.0f} %'
     steal = '-' if b['steal'] is None else f'{100 * b["steal"]:.0f} %'
-    return ['', f'Machine just before this section: {busy} busy (all CPUs, other work), '
-                f'steal {steal}, load average {b["load_average"]}; after: '
-                f'{section.get("load_average_after")}.']
+    during = section.get('other_work_during')
+    during = '-' if during is None else f'{100 * during:.0f} %'
+    return out + ['', f'Machine: {busy} busy just before this section, steal {steal}; other '
+                      f'processes used {during} of the machine (all CPUs) during it; load '
+                      f'average {b["load_average"]} before, '
+                      f'{section.get("load_average_after")} after.']
 
 
 def write_markdown(path, report):

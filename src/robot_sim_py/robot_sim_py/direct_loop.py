@@ -279,8 +279,13 @@ def run(sim, law, reference, duration, record=True, on_step=None, *, q0=None, dq
         the sim's command mode, a bad initial state); nothing is run then. Errors raised by
         the law (e.g. a wrong-size reference) propagate.
     """
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise ValueError(f'duration must be a positive number of seconds, got {duration!r}')
+    given = duration
+    try:
+        duration = float(duration)
+    except (TypeError, ValueError):
+        duration = math.nan
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f'duration must be a positive number of seconds, got {given!r}')
     substeps = int(substeps)
     if substeps < 1:
         raise ValueError(f'substeps must be >= 1, got {substeps}')
