@@ -79,6 +79,8 @@ def parser():
                    help='do not profile missed targets')
     p.add_argument('--realtime-seconds', type=float, default=None,
                    help='measurement window of section 2 (default 15, --quick 3)')
+    p.add_argument('--from-json', metavar='PATH', default=None,
+                   help='only rewrite benchmark.md from an earlier benchmark.json')
     p.add_argument('--wait-quiet', type=float, default=0.0, metavar='SECONDS',
                    help='before each section wait up to SECONDS for the machine to be less '
                         'than 25 %% busy with other work (default: do not wait)')
@@ -237,7 +239,7 @@ def all_targets(results):
 
 def _table(header, rows):
     lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
-    lines += ['| ' + ' | '.join(str(c) for c in r) + ' |' for r in rows]
+    lines += ['| ' + ' | '.join(str(c).replace('|', '\\|') for c in r) + ' |' for r in rows]
     return '\n'.join(lines)
 
 
@@ -329,7 +331,12 @@ def bounds_text(results, machine):
             f'trip (publish state -> take in the controller -> law -> publish command -> take '
             f'in the sim -> step), serialised, so the cycle time is the sum of the rclpy '
             f'publish/take/executor costs in both nodes plus the law and the step; the direct '
-            f'loop shows the law and the step alone. CPU use across processes: {cpu_text}.')
+            f'loop shows the law and the step alone. CPU use across processes: {cpu_text}.'
+            + ''.join(f' With rclpy\'s EventsExecutor (C++, experimental in Jazzy) the same '
+                      f'two nodes in one process ran {fmt(r["cycles_per_s"])} cycles/s: the '
+                      f'SingleThreadedExecutor rebuilds its wait set in Python on every '
+                      f'spin (see the profile).'
+                      for r in ls['one_process'] if r['executor'] == 'events'))
     return '\n'.join(out)
 
 
@@ -521,6 +528,14 @@ def print_summary(report):
 
 def main(argv=None):
     args = parser().parse_args(argv)
+    if args.from_json:
+        with open(args.from_json) as fh:
+            report = json.load(fh)
+        os.makedirs(args.out, exist_ok=True)
+        mpath = os.path.join(args.out, 'benchmark.md')
+        write_markdown(mpath, report)
+        print(f'wrote {mpath} from {args.from_json}')
+        return 0
     signal.signal(signal.SIGTERM, _on_sigterm)
     machine = machine_facts()
     print(f'benchmarks on {machine["cpu_model"]} ({machine["usable_cpus"]} cores, load '
