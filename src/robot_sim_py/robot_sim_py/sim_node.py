@@ -142,6 +142,7 @@ class SimNode(Node):
         self._order_cache = {}
         self._rate = float(p['state_rate'])
         self._lockstep = bool(p['lockstep'])
+        self._last_step = time.monotonic()
         self._timeout = float(p['command_timeout'])
         self._publish_clock = bool(p['publish_clock'])
         self._clock_divider = int(p['clock_divider'])
@@ -350,7 +351,12 @@ class SimNode(Node):
                 self.stale_commands += 1
                 return
             self._pending = _Command(data, stamp, time.monotonic())
-            self._cond.notify_all()
+            if not self._lockstep:
+                self._cond.notify_all()
+        if self._lockstep:
+            # Step right here: handing the command to the loop thread costs a GIL hand-off
+            # (milliseconds) per cycle.
+            self._lockstep_advance()
 
     def _order(self, joint_names):
         """Sim index of each name in a command, or the reason it is not usable."""
@@ -565,33 +571,42 @@ class SimNode(Node):
             self._pending is not None and not self._paused and not self.core.diverged)
 
     def _run_lockstep(self):
+        """Lockstep housekeeping; the commands themselves are stepped in their callback."""
         with self.lock:
             self._publish_state()
-        last = time.monotonic()
+            self._last_step = time.monotonic()
         while not self._stop.is_set():
             with self._cond:
                 ready = self._cond.wait_for(self._lockstep_ready, timeout=0.05)
             if self._stop.is_set():
                 break
+            if ready:
+                # A command that arrived while paused (or before a resume): step it now.
+                self._lockstep_advance()
+                continue
             with self.lock:
-                if ready:
-                    with self._cond:
-                        cmd, ok = self._pending, False
-                        if cmd is not None and cmd.stamp_ns != self._stamp_ns:
-                            # Answers a state before a step/reset service call: drop it.
-                            self._pending = None
-                            self.stale_commands += 1
-                        elif cmd is not None and not self._paused:
-                            self._pending, self._applied, ok = None, cmd.data, True
-                    if ok:
-                        self._step(cmd.data)
-                        last = time.monotonic()
-                elif time.monotonic() - last > LOCKSTEP_REPUBLISH and not self.core.diverged \
-                        and not self._paused:
+                if (time.monotonic() - self._last_step > LOCKSTEP_REPUBLISH
+                        and not self.core.diverged and not self._paused):
                     # Nobody answered (a controller starting late): say the state again.
                     self._publish_state()
-                    last = time.monotonic()
+                    self._last_step = time.monotonic()
                 self._publish_status()
+
+    def _lockstep_advance(self):
+        """Apply the pending command if it answers the current state: step and publish."""
+        with self.lock:
+            with self._cond:
+                cmd, ok = self._pending, False
+                if cmd is not None and cmd.stamp_ns != self._stamp_ns:
+                    # Answers a state before a step/reset service call: drop it.
+                    self._pending = None
+                    self.stale_commands += 1
+                elif cmd is not None and not self._paused and not self.core.diverged:
+                    self._pending, self._applied, ok = None, cmd.data, True
+            if ok:
+                self._step(cmd.data)
+                self._last_step = time.monotonic()
+            self._publish_status()
 
     def _step(self, command):
         """One control period with ``command`` (None = safe hold); lock held."""
@@ -706,6 +721,7 @@ def main(args=None):
     node = None
     try:
         node = SimNode()
+        # Not the EventsExecutor: in rclpy 7.1 its services went unanswered across processes.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
