@@ -234,10 +234,16 @@ def make_plan(args):
            'surface': str(env.get('surface', 'none'))}
     if 'surface_offset' in env:
         sim['surface_offset'] = float(env['surface_offset'])
-    params = {names.SIM_NODE: sim,
-              names.TRAJECTORY: {'robot': robot, 'use_sim_time': True}}
+    # In lockstep, sim time runs at whatever speed the machine allows and a timer on
+    # /clock skips periods: the generator publishes from the /joint_states callback.
+    gen = {'robot': robot, 'use_sim_time': True}
+    if args.lockstep:
+        gen['sync_to_states'] = True
+    params = {names.SIM_NODE: sim, names.TRAJECTORY: gen}
     for c in names.CONTROLLERS:
         params[c] = {'robot': robot, 'use_sim_time': True, 'active': False}
+    if sc.name == 'tour':       # the pure spring-damper lags a moving reference (~36 mrad)
+        params[names.IMPEDANCE]['feedforward'] = True
     for node, name, value in args.param:
         if node not in params:
             raise LaunchError(f"-p {node}:{name}: unknown node '{node}'; nodes: "

@@ -356,6 +356,93 @@ def test_streams_at_roughly_the_rate_in_wall_time(executor):
     assert len(rig.task) > 0
 
 
+def _ns(stamp):
+    return stamp.sec * 10 ** 9 + stamp.nanosec
+
+
+def _send_stamped(rig, ns, q, expect_setpoint):
+    """Publish a state stamped ``ns``; wait for the node to take it (and its set-point)."""
+    msg = JointState(name=JOINTS, position=[float(x) for x in q], velocity=[0.0] * len(q))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 10 ** 9, ns % 10 ** 9
+    rig.states.publish(msg)
+    assert spin_until(rig.ex, lambda: rig.gen.measured is not None
+                      and np.array_equal(rig.gen.measured[0], q), timeout=5.0, step=0.001)
+    if expect_setpoint:
+        assert spin_until(rig.ex, lambda: rig._stamped(ns), timeout=5.0, step=0.001), \
+            f'no set-point stamped {ns} ns'
+    rig.flush()
+
+
+def test_sync_to_states_publishes_one_set_point_per_state_at_its_stamp(executor):
+    # No /clock at all (the node clock stays at 0): the states' stamps are the time.
+    rig = Rig(executor, drive_clock=False, sync_to_states=True, rate=2000.0)
+    res = rig.joint_goal(_trajectory([(1.0, HOME)]))
+    assert not res.accepted and 'no stamped /joint_states' in res.message, res.message
+    rig.send_state(HOME + 1e-3)                 # unstamped: taken, but publishes nothing
+    rig.flush()
+    assert rig.joint == [] and rig.task == []
+    _send_stamped(rig, START_NS, HOME, True)
+    t0 = START_NS * 1e-9
+    target = HOME + [0.3, -0.2, 0.1, 0.2, 0.0, 0.1, 0.3]
+    res = rig.joint_goal(_trajectory([(1.0, target)]))
+    assert res.accepted, res.message
+    # The goal starts at the latest state's stamp, from the hold of HOME.
+    expected = Planner('joint').replace(joint_goal([1.0], [target], method='quintic'), t0,
+                                        JointReference.hold(HOME))
+    # Irregular sim-time gaps (ms), like a busy lockstep sim; all >= 1 / rate = 0.5 ms.
+    gaps = [1.0, 0.5, 3.0, 7.0, 1.0, 116.0, 2.0, 0.7, 20.0, 1.0, 50.0, 13.0, 4.3, 250.0,
+            300.0, 1.0, 400.0, 3.0]
+    stamps = [START_NS]
+    for k, gap in enumerate(gaps):
+        stamps.append(stamps[-1] + int(round(gap * 1e6)))
+        _send_stamped(rig, stamps[-1], HOME + 1e-4 * (k + 1), True)
+    assert rig.gen.get_clock().now().nanoseconds == 0
+    # Exactly one set-point per stamped state, stamped with it, on both topics.
+    assert [_ns(m.header.stamp) for m in rig.joint] == stamps
+    assert [_ns(m.header.stamp) for m in rig.task] == stamps
+    samples = rig.joint_since(t0 + 1e-6)
+    assert len(samples) == len(gaps)
+    _assert_follows(samples, expected)
+    np.testing.assert_allclose(samples[-1][1], target, atol=1e-12)     # past the end: holds
+    for (t, q, dq, ddq), m in zip(samples, rig.task[1:]):
+        np.testing.assert_allclose(_pose(m)[0], DYN.ee_pose(q).translation, atol=1e-12)
+    # A duplicate stamp publishes nothing; a stamp that goes back (sim reset) drops the goal.
+    count = len(rig.joint)
+    _send_stamped(rig, stamps[-1], HOME - 1e-3, False)
+    assert len(rig.joint) == count
+    _send_stamped(rig, START_NS, HOME - 2e-3, True)
+    np.testing.assert_array_equal(rig.joint[-1].points[0].positions, HOME - 2e-3)
+    assert rig.gen.progress(t0) == 1.0
+    result = rig.gen.set_parameters([Parameter('sync_to_states', value=False)])[0]
+    assert not result.successful and 'read-only' in result.reason
+
+
+def test_sync_to_states_at_half_the_state_rate_publishes_every_other_state(executor):
+    # 200 Hz states, rate 100 Hz; /clock runs 30 ms behind the states (and no timer runs).
+    rig = Rig(executor, sync_to_states=True)
+    period, lag = 5_000_000, 30_000_000
+    stamps = [START_NS + lag + k * period for k in range(41)]
+    _send_stamped(rig, stamps[0], HOME, True)
+    t0 = stamps[0] * 1e-9
+    target = HOME + [0.05, 0.03, 0.0, 0.03, 0.0, 0.0, 0.05]
+    assert rig.joint_goal(_trajectory([(0.18, target)])).accepted
+    expected = Planner('joint').replace(joint_goal([0.18], [target], method='quintic'), t0,
+                                        JointReference.hold(HOME))
+    for k, ns in enumerate(stamps[1:], start=1):
+        rig.set_clock(ns - lag)
+        _send_stamped(rig, ns, HOME + 1e-4 * k, k % 2 == 0)
+    assert [_ns(m.header.stamp) for m in rig.joint] == stamps[::2]
+    assert [_ns(m.header.stamp) for m in rig.task] == stamps[::2]
+    _assert_follows(rig.joint_since(t0 + 1e-6), expected)
+    # A new rate takes effect at once: 50 Hz, every fourth state.
+    assert rig.gen.set_parameters([Parameter('rate', value=50.0)])[0].successful
+    more = [stamps[-1] + k * period for k in range(1, 9)]
+    for k, ns in enumerate(more, start=1):
+        _send_stamped(rig, ns, HOME - 1e-4 * k, k % 4 == 0)
+    assert [_ns(m.header.stamp) for m in rig.joint][-2:] == more[3::4]
+    assert len(rig.joint) == len(stamps[::2]) + 2
+
+
 # ---------------------------------------------------------------- joint goals
 
 def test_joint_goal_on_the_topic_follows_the_library_and_implies_the_task_reference(executor):

@@ -29,6 +29,16 @@ sampled at the stamp they carry, the timer runs in that time (a paused sim
 pauses the stream), and a clock that jumps back (sim reset) drops the goal and
 holds the measured state.
 
+With ``sync_to_states`` (for a lockstep sim, whose time runs at whatever speed
+the machine allows, so a timer on /clock skips periods when the machine is
+busy) there is no timer: the /joint_states callback publishes the set-point,
+sampled at the state's ``header.stamp`` and stamped with it, for each state
+whose stamp is at least ``1 / rate`` after the last published set-point
+(every state when ``rate`` >= the state rate). Time is then the state stamps:
+goals start at the latest state's stamp, and a stamp that goes back (sim
+reset) drops the goal. Unstamped states (stamp 0) update the measured state
+but publish nothing.
+
 Goals (each starts now, from the current set-point or the measured state, see
 ``start_from``; a refused goal changes nothing and says why):
 
@@ -82,6 +92,9 @@ POSE_PROFILES = ('quintic', 'cubic', 'trapezoidal')
 START_FROM = ('setpoint', 'measured')
 #: Progress is published about this often, s of node time.
 PROGRESS_PERIOD = 0.1
+#: sync_to_states: a state this much short of ``1 / rate`` after the last published
+#: set-point still counts as a full period (rounding of ``1e9 / rate``), ns.
+SYNC_TOLERANCE_NS = 1000
 _QUAT_TOL = 1e-3
 
 
@@ -370,6 +383,10 @@ class TrajectoryGenerator(Node):
         self.declare_parameter('publish_task_reference_for_joint_goals', True, d(
             'during joint trajectories also publish /task_reference = forward kinematics '
             'of the joint set-point (pose, J dq, J ddq + Jdot dq)'))
+        self.declare_parameter('sync_to_states', False, d(
+            'publish the set-points from the /joint_states callback instead of a timer: '
+            'sampled at and stamped with the state stamp, for each state at least 1/rate '
+            'after the last published one (for a lockstep sim); read-only', read_only=True))
         values = {p: self.get_parameter(p).value for p in (
             'robot', 'start_from', 'joint_profile', 'pose_profile')}
         reason = self._check_choices(values)
@@ -391,6 +408,9 @@ class TrajectoryGenerator(Node):
         self._last_t = None
         self._next_progress = -math.inf
         self._quat = None
+        self._sync = bool(self.get_parameter('sync_to_states').value)
+        self._state_time = None         # sync_to_states: (t, stamp) of the latest state
+        self._published_ns = None       # sync_to_states: stamp of the last set-point, ns
         self._staged = None             # scenario prepared by the parameter callback
         self._pending = None            # scenario waiting for the first state
         self._origin_ns = self.get_clock().now().nanoseconds
@@ -417,11 +437,16 @@ class TrajectoryGenerator(Node):
         self.create_service(JointGoal, names.SRV_JOINT_GOAL, self._on_joint_goal)
         self.create_service(PoseGoal, names.SRV_POSE_GOAL, self._on_pose_goal)
         self.create_service(LoadScenario, names.SRV_LOAD_SCENARIO, self._on_load_scenario)
-        self._timer = self.create_timer(1.0 / self._p['rate'], self._tick)
+        # sync_to_states: no timer, the /joint_states callback publishes.
+        self._timer = None
+        if not self._sync:
+            self._timer = self.create_timer(1.0 / self._p['rate'], self._tick)
+        rate = self._p['rate']
+        pace = (f'on {names.JOINT_STATES} stamps (at most {rate:g} Hz)' if self._sync
+                else f'at {rate:g} Hz once {names.JOINT_STATES} arrives')
         self.get_logger().info(
-            f"{self.robot.name}: streaming at {self._p['rate']:g} Hz once /joint_states "
-            f"arrives; goals on {names.JOINT_GOAL_TOPIC}, {names.SRV_JOINT_GOAL}, "
-            f"{names.SRV_POSE_GOAL}, {names.SRV_LOAD_SCENARIO}")
+            f'{self.robot.name}: streaming {pace}; goals on {names.JOINT_GOAL_TOPIC}, '
+            f'{names.SRV_JOINT_GOAL}, {names.SRV_POSE_GOAL}, {names.SRV_LOAD_SCENARIO}')
 
     @property
     def measured(self):
@@ -449,9 +474,9 @@ class TrajectoryGenerator(Node):
         self._staged = None
         strings = {}
         for p in params:
-            if p.name == 'robot':
+            if p.name in ('robot', 'sync_to_states'):
                 return SetParametersResult(successful=False,
-                                           reason='robot is read-only: restart the node')
+                                           reason=f'{p.name} is read-only: restart the node')
             if p.name == 'rate' and not math.isfinite(p.value):      # the type is checked
                 return SetParametersResult(successful=False,
                                            reason='rate must be a finite number of Hz')
@@ -473,7 +498,7 @@ class TrajectoryGenerator(Node):
     def _on_parameters_set(self, params):
         for p in params:
             self._p[p.name] = p.value
-            if p.name == 'rate':
+            if p.name == 'rate' and self._timer is not None:
                 self.destroy_timer(self._timer)
                 self._timer = self.create_timer(1.0 / p.value, self._tick)
             elif p.name == 'scenario' and self._staged is not None:
@@ -516,6 +541,23 @@ class TrajectoryGenerator(Node):
                                    throttle_duration_sec=5.0)
             return
         self._measured = (q, dq)
+        if self._sync:
+            self._on_state_stamp(msg.header.stamp)
+
+    def _on_state_stamp(self, stamp):
+        """sync_to_states: publish the set-point at ``stamp`` when a period has passed."""
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        if ns == 0:
+            self.get_logger().warn(f'{names.JOINT_STATES} without a stamp: sync_to_states '
+                                   'publishes no set-point for it', throttle_duration_sec=5.0)
+            return
+        self._state_time = ((ns - self._origin_ns) * 1e-9, stamp)
+        last = self._published_ns
+        # A stamp that goes back (sim reset) publishes at once: _publish drops the goal.
+        if last is not None and last <= ns < last + 1e9 / self._p['rate'] - SYNC_TOLERANCE_NS:
+            return
+        self._published_ns = ns
+        self._publish(*self._state_time)
 
     def _on_goal_topic(self, msg):
         ok, text, _ = self._joint_goal(msg, '')
@@ -586,7 +628,13 @@ class TrajectoryGenerator(Node):
         return sc
 
     def _now(self):
-        """``(t, stamp)``: node time in s since the node started, and the message stamp."""
+        """``(t, stamp)``: node time in s since the node started, and the message stamp.
+
+        With sync_to_states: the latest stamped state's time and stamp (None, None
+        before one).
+        """
+        if self._sync:
+            return self._state_time or (None, None)
         now = self.get_clock().now()
         if now.nanoseconds == 0:        # use_sim_time and no /clock yet
             return None, None
@@ -634,6 +682,9 @@ class TrajectoryGenerator(Node):
     def _plan(self, kind, goal, what):
         """Build and validate ``goal`` from the start state now; change nothing."""
         t, _ = self._now()
+        if t is None and self._sync:
+            raise TrajectoryError(f'no stamped {names.JOINT_STATES} message yet '
+                                  '(sync_to_states): the start time is unknown')
         if t is None:
             raise TrajectoryError('the node clock is not running yet (use_sim_time is true and '
                                   f'no {names.CLOCK} message has arrived)')
@@ -693,7 +744,10 @@ class TrajectoryGenerator(Node):
                              J @ ref.ddq + self.dynamics.jdot_dq(ref.q, ref.dq))
 
     def _tick(self):
-        t, stamp = self._now()
+        self._publish(*self._now())
+
+    def _publish(self, t, stamp):
+        """Publish the set-point(s) at node time ``t`` (s) with ``stamp``, and progress."""
         if t is None or not self._ready(t):
             return
         ref = self._planners[self._active].reference(t)
