@@ -62,3 +62,51 @@ def spin_until(executor, predicate, timeout=10.0, step=0.01):
             return True
         executor.spin_once(timeout_sec=step)
     return bool(predicate())
+
+
+def stamp(msg):
+    """Header stamp of ``msg`` in seconds."""
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+class LockstepRig:
+    """Base of the integration tests' rigs: nodes in one executor around a lockstep sim.
+
+    Subclasses create ``self.ex`` and the nodes, collect the sim's ``/joint_states`` in
+    ``self.states``, and call ``self.add_nodes(...)``.
+    """
+
+    #: Wall-clock limits of spin_until and run_for, s.
+    SPIN_TIMEOUT = 20.0
+    RUN_TIMEOUT = 60.0
+    #: Sim period, s.
+    DT = 1e-3
+
+    def add_nodes(self, *nodes):
+        self.nodes = list(nodes)
+        for node in self.nodes:
+            self.ex.add_node(node)
+
+    def close(self):
+        for node in self.nodes:
+            self.ex.remove_node(node)
+            node.destroy_node()
+        self.ex.shutdown()
+
+    def spin_until(self, predicate, timeout=None):
+        return spin_until(self.ex, predicate,
+                          self.SPIN_TIMEOUT if timeout is None else timeout)
+
+    def sim_time(self):
+        return stamp(self.states[-1]) if self.states else 0.0
+
+    def run_until(self, t):
+        """Spin until the sim clock (as published) has reached ``t``."""
+        assert self.spin_until(lambda: self.sim_time() >= t - 0.5 * self.DT,
+                               timeout=self.RUN_TIMEOUT), \
+            f'the sim stopped at t = {self.sim_time()} (lockstep waiting for a command?)'
+
+    def run_for(self, seconds):
+        """Spin until the sim clock (as published) has advanced by ``seconds``."""
+        self.spin_until(lambda: self.states)
+        self.run_until(self.sim_time() + seconds)

@@ -26,6 +26,7 @@ from robot_control_py.nodes.computed_torque_controller import ComputedTorqueCont
 from robot_control_py.nodes.joint_pid_controller import JointPidController
 from robot_interfaces_msgs.msg import ControllerState, JointCommand
 from robot_sim_py.sim_node import SimNode
+from conftest import LockstepRig, stamp
 
 pytestmark = pytest.mark.ros
 
@@ -34,11 +35,7 @@ HOME = np.array(load_robot('panda').spec.home)
 DYN = Dynamics(load_robot('panda'))
 
 
-def stamp(msg):
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-
-class System:
+class System(LockstepRig):
     """Sim (lockstep) + both joint controllers + a probe, on one EventsExecutor."""
 
     def __init__(self, context, pid_params=(), ct_params=()):
@@ -58,33 +55,7 @@ class System:
                                   100)
         self.ref_pub = p.create_publisher(JointTrajectory, names.JOINT_REFERENCE, 10)
         self.bad_state_pub = p.create_publisher(JointState, names.JOINT_STATES, 10)
-        self.nodes = [self.sim, self.pid, self.ct, p]
-        for node in self.nodes:
-            self.ex.add_node(node)
-
-    def close(self):
-        for node in self.nodes:
-            self.ex.remove_node(node)
-            node.destroy_node()
-        self.ex.shutdown()
-
-    def spin_until(self, predicate, timeout=20.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.ex.spin_once(timeout_sec=0.01)
-        return bool(predicate())
-
-    def sim_time(self):
-        return stamp(self.states[-1]) if self.states else 0.0
-
-    def run_for(self, seconds):
-        """Spin until the sim clock (as published) has advanced by ``seconds``."""
-        self.spin_until(lambda: self.states)
-        end = self.sim_time() + seconds - 0.5 * DT
-        assert self.spin_until(lambda: self.sim_time() >= end, timeout=60.0), \
-            f'the sim stopped at t = {self.sim_time()} (lockstep waiting for a command?)'
+        self.add_nodes(self.sim, self.pid, self.ct, p)
 
     def activate(self, node, others=()):
         """``ros2 param set /<node> active true`` and wait for the hand-over."""

@@ -15,7 +15,6 @@ hybrid law has no force axis (A empty, P = I) and is plain operational-space mot
 the measured wrench (zero in free space) is there, as the law requires.
 """
 
-import time
 
 import numpy as np
 import pytest
@@ -38,6 +37,7 @@ from robot_control_py.nodes.task_space_controller import TaskSpaceController
 from robot_control_py.nodes.trajectory_generator import TrajectoryGenerator
 from robot_interfaces_msgs.msg import ControllerState, JointCommand, SimStatus
 from robot_sim_py.sim_node import SimNode
+from conftest import LockstepRig, stamp
 
 pytestmark = pytest.mark.ros
 
@@ -67,12 +67,11 @@ PARAMS = {names.IMPEDANCE: [Parameter('feedforward', value=True)]}
 MODEL_BOUND = 3e-3
 
 
-def stamp(msg):
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-
-class Rig:
+class Rig(LockstepRig):
     """Sim + generator + the five controllers + a probe on one EventsExecutor."""
+
+    SPIN_TIMEOUT = 30.0
+    RUN_TIMEOUT = 120.0
 
     def __init__(self, context):
         self.ex = EventsExecutor(context=context)
@@ -100,30 +99,7 @@ class Rig:
             p.create_subscription(ControllerState, f'/{name}/controller_state', store.append,
                                   100)
         self.goal_pub = p.create_publisher(JointTrajectory, names.JOINT_GOAL_TOPIC, 10)
-        self.nodes = [self.sim, self.gen, *self.controllers.values(), p]
-        for node in self.nodes:
-            self.ex.add_node(node)
-
-    def close(self):
-        for node in self.nodes:
-            self.ex.remove_node(node)
-            node.destroy_node()
-        self.ex.shutdown()
-
-    def spin_until(self, predicate, timeout=30.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.ex.spin_once(timeout_sec=0.01)
-        return bool(predicate())
-
-    def sim_time(self):
-        return stamp(self.states[-1]) if self.states else 0.0
-
-    def run_until(self, t):
-        assert self.spin_until(lambda: self.sim_time() >= t - 0.5 * DT, timeout=120.0), \
-            f'the sim stopped at t = {self.sim_time()}'
+        self.add_nodes(self.sim, self.gen, *self.controllers.values(), p)
 
     def activate(self, name):
         node = self.controllers[name]

@@ -9,7 +9,6 @@ node publishes references and records /joint_states, /ft_sensor/wrench, /joint_c
 """
 
 import math
-import time
 
 import numpy as np
 import pinocchio as pin
@@ -34,6 +33,7 @@ from robot_interfaces_msgs.msg import TaskReference as TaskReferenceMsg
 from robot_interfaces_msgs.srv import ApplyWrench
 from robot_sim_py.sim_core import transform_wrench
 from robot_sim_py.sim_node import SimNode
+from conftest import LockstepRig, stamp
 
 pytestmark = pytest.mark.ros
 
@@ -46,10 +46,6 @@ CLASSES = {names.TASK_SPACE: TaskSpaceController, names.HYBRID_FORCE: HybridForc
            names.IMPEDANCE: ImpedanceController}
 #: Chalkboard selection: z is force controlled, everything else motion controlled.
 PRESS_AXES = [True, True, False, True, True, True]
-
-
-def stamp(msg):
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def task_reference(position, rotation=None, wrench=(0.0,) * 6, motion_axes=(True,) * 6,
@@ -76,8 +72,10 @@ def joint_reference(q, joint_names=()):
     return msg
 
 
-class System:
+class System(LockstepRig):
     """Sim (lockstep) + one task controller + a probe, on one EventsExecutor."""
+
+    RUN_TIMEOUT = 120.0
 
     def __init__(self, context, controller, params=(), sim_params=(), cli_args=None):
         self.ex = EventsExecutor(context=context)
@@ -102,33 +100,7 @@ class System:
         self.task_pub = p.create_publisher(TaskReferenceMsg, names.TASK_REFERENCE, 10)
         self.joint_pub = p.create_publisher(JointTrajectory, names.JOINT_REFERENCE, 10)
         self.push_client = p.create_client(ApplyWrench, names.SRV_APPLY_WRENCH)
-        self.nodes = [self.sim, self.node, p]
-        for node in self.nodes:
-            self.ex.add_node(node)
-
-    def close(self):
-        for node in self.nodes:
-            self.ex.remove_node(node)
-            node.destroy_node()
-        self.ex.shutdown()
-
-    def spin_until(self, predicate, timeout=20.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.ex.spin_once(timeout_sec=0.01)
-        return bool(predicate())
-
-    def sim_time(self):
-        return stamp(self.states[-1]) if self.states else 0.0
-
-    def run_for(self, seconds):
-        """Spin until the sim clock (as published) has advanced by ``seconds``."""
-        self.spin_until(lambda: self.states)
-        end = self.sim_time() + seconds - 0.5 * DT
-        assert self.spin_until(lambda: self.sim_time() >= end, timeout=120.0), \
-            f'the sim stopped at t = {self.sim_time()} (lockstep waiting for a command?)'
+        self.add_nodes(self.sim, self.node, p)
 
     def activate(self):
         """``ros2 param set /<controller> active true`` and wait for the hand-over."""
