@@ -330,9 +330,13 @@ def test_hybrid_law_pushes_with_the_set_force_on_a_rigid_constraint(panda):
     pose = dyn.ee_pose(st.q)
     e = pose_error(ref.position, ref.rotation, pose.translation, pose.rotation)
     a = ref.accel + law.kd * (ref.twist - J @ st.dq) + law.kp * e
+    a_motion = np.where(axes, a, 0.0)          # the servo acts in the motion directions only
     lam_inv = J @ Minv @ J.T
-    expected = lam_inv @ law.P @ np.linalg.inv(lam_inv) @ a     # tangent part of a
+    expected = lam_inv @ law.P @ np.linalg.inv(lam_inv) @ a_motion     # MR 11.61
     np.testing.assert_allclose(xdd, expected, atol=1e-8)
+    # ... which is the servo itself: no error along z leaks into the motion axes.
+    np.testing.assert_allclose(xdd, a_motion, atol=1e-8)
+    assert abs(a[2]) > 1e-3                    # there was a z error to leak
     assert xdd[2] == pytest.approx(0.0, abs=1e-9)
 
 

@@ -215,8 +215,11 @@ class HybridMotionForce(_ForceServo):
       ``motion_axes`` each cycle (one row ``e_i^T`` per force axis,
       ``constraint_from_axes``);
     * ``P = I - A^T (A Lambda^-1 A^T)^-1 A Lambda^-1`` (MR eq. 11.60, exact ``Lambda^-1``);
-    * motion servo (artificial motion constraints): ``a = xdd_d + Kd (V_d - V) + Kp X_e
-      (+ Ki int X_e)``, ``X_e = [p_d - p; log(R_d R^T)]``;
+    * motion servo (artificial motion constraints): ``a = (I - S)(xdd_d + Kd (V_d - V) +
+      Kp X_e (+ Ki int X_e))``, ``X_e = [p_d - p; log(R_d R^T)]``. MR feeds ``a`` unprojected
+      and lets ``P`` remove its constraint part in the ``Lambda`` metric; an error along a
+      constraint (a set-point 2 mm off the surface) then leaked into the motion axes through
+      ``Lambda``'s coupling (1.5 mm, 8 mrad), so it is removed here first;
     * force servo (artificial force constraints): ``F_f = S (F_d + K_fp F_e + K_fi int F_e -
       K_damp V)``, applied through ``I - P``; ``S = A^T (A A^T)^-1 A`` is the orthogonal
       projector onto the force directions ``span(A^T)``, so the desired wrench, the force
@@ -224,8 +227,8 @@ class HybridMotionForce(_ForceServo):
       only act there. For a constraint along coordinate axes ``(I - P) S = S``.
 
     With a rigid flat constraint (``A`` constant) and an exact model the contact wrench is
-    ``F_tip = (I - P) F_f`` and the end effector accelerates as ``Lambda^-1 P Lambda a``,
-    the part of ``a`` tangent to the constraint (MR 11.6).
+    ``F_tip = (I - P) F_f`` and the end effector accelerates as ``Lambda^-1 P Lambda a = a``
+    (MR 11.6; ``a`` is already tangent to the constraint).
 
     Parameters
     ----------
@@ -307,6 +310,9 @@ class HybridMotionForce(_ForceServo):
             e_int = self.e_int + (e - S @ e) * dt
             self.e_int = np.clip(e_int - S @ e_int, -self.motion_i_max, self.motion_i_max)
             a += self.ki * self.e_int
+        # Keep the servo to the motion directions: an error along a constraint would reach
+        # the motion axes through the coupling of Lambda in P Lambda a.
+        a -= S @ a
         # Force servo, in the constrained directions only.
         F_f = self.force_command(dt, F_d[:m], wrench[:m], S)
         lam = d.Lambda
