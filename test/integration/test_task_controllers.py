@@ -24,6 +24,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from robot_control_py import names
+from robot_control_py.design import sampled_second_order_error_response
 from robot_control_py.model import Dynamics, load_robot
 from robot_control_py.nodes.hybrid_force_controller import HybridForceController
 from robot_control_py.nodes.impedance_controller import ImpedanceController
@@ -154,19 +155,6 @@ def wrench_world(ws_msg, q):
                              w.torque.z], flange.rotation, flange.translation, ee.translation)
 
 
-def discrete_error_response(w, zeta, steps, dt=DT):
-    """Unit initial error (e0 = 1, e0' = 0) of the ZOH + semi-implicit Euler loop of
-    ``e'' + 2 zeta w e' + w^2 e = 0`` (test/sim/test_task_space_closed_loop.py)."""
-    kp, kd = w * w, 2.0 * zeta * w
-    e, v = 1.0, 0.0
-    out = np.empty(steps)
-    for k in range(steps):
-        out[k] = e
-        v += dt * (-kp * e - kd * v)
-        e += dt * v
-    return out
-
-
 @pytest.fixture
 def make_system(ros_context):
     made = []
@@ -213,7 +201,7 @@ def test_task_space_tracks_a_held_pose_after_a_small_offset(make_system, law, ta
     initial = np.concatenate([e0, rot0])[:m]
     # the arm was holding still: the first error is the offset (the hold drifted < 1 um)
     np.testing.assert_allclose(err[0, :m], initial, atol=1e-6)
-    unit = discrete_error_response(w, zeta, len(msgs))
+    unit = sampled_second_order_error_response(w, zeta, len(msgs), DT)
     for i in range(m):
         scale = np.linalg.norm(e0 if i < 3 else rot0)
         np.testing.assert_allclose(err[:, i], initial[i] * unit, atol=2e-3 * scale,

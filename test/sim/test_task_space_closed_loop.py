@@ -26,18 +26,6 @@ pytestmark = pytest.mark.sim
 DT = 1e-3
 
 
-def discrete_error_response(w, zeta, steps, dt=DT):
-    """Unit initial error (e0 = 1, e0' = 0) of the ZOH + semi-implicit Euler loop."""
-    kp, kd = w * w, 2.0 * zeta * w
-    e, v = 1.0, 0.0
-    out = np.empty(steps)
-    for k in range(steps):
-        out[k] = e
-        v += dt * (-kp * e - kd * v)
-        e += dt * v
-    return out
-
-
 def run(sim, law, reference, steps, posture=None):
     """Run ``steps`` control periods; return times, task errors, torques and EE poses.
 
@@ -78,7 +66,7 @@ def test_tracking_error_follows_the_designed_second_order_dynamics(cls, task, ze
     m = law.m
     initial = np.concatenate([e0, rot0])[:m]
     np.testing.assert_allclose(errors[0], initial, atol=1e-12)
-    unit_disc = discrete_error_response(w, zeta, steps)
+    unit_disc = design.sampled_second_order_error_response(w, zeta, steps, DT)
     unit_cont = design.second_order_error_response(ts - ts[0], w, zeta, 1.0, 0.0)
     # What one-step ZOH + Euler alone changes (~w dt / 3 of e0 here; derived, not tuned).
     gap = np.abs(unit_disc - unit_cont).max()

@@ -275,3 +275,16 @@ def test_steady_state_error_formulas():
                                [0.1, -0.1])
     np.testing.assert_allclose(design.steady_state_error_joint_pd(np.diag([30.0, 10.0]), g),
                                [0.1, -0.1])
+
+
+@pytest.mark.parametrize('zeta', [0.5, 1.0, 2.0])
+def test_sampled_response_approaches_the_closed_form_as_o_w_dt(zeta):
+    w, T = 10.0, 1.0
+    gaps = []
+    for dt in (1e-3, 1e-4):
+        steps = int(round(T / dt))
+        e = design.sampled_second_order_error_response(w, zeta, steps, dt)
+        exact = design.second_order_error_response(np.arange(steps) * dt, w, zeta)
+        gaps.append(np.abs(e - exact).max())
+    assert gaps[0] < w * 1e-3                    # O(w dt)
+    assert gaps[1] < 0.2 * gaps[0]               # first order in dt

@@ -499,3 +499,37 @@ def steady_state_error_joint_pd(kp, g):
     if kp.ndim == 2:
         return np.linalg.solve(kp, g)
     return g / _pos(kp, 'kp')
+
+
+def sampled_second_order_error_response(w, zeta, steps, dt):
+    """Unit error response of ``edd + 2 zeta w ed + w^2 e = 0`` as a sampled loop runs it.
+
+    The controller holds its acceleration ``-w^2 e_k - 2 zeta w v_k`` over each period
+    (zero-order hold) and the sim integrates it semi-implicitly, so the recursion is
+    ``v_{k+1} = v_k + dt a_k``, ``e_{k+1} = e_k + dt v_{k+1}``; it differs from
+    ``second_order_error_response`` by O(w dt).
+
+    Parameters
+    ----------
+    w : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    steps : int
+        Number of samples.
+    dt : float
+        Control period, s.
+
+    Returns
+    -------
+    ndarray, shape (steps,)
+        ``e_k`` for ``e_0 = 1``, ``ed_0 = 0``.
+    """
+    kp, kd = w * w, 2.0 * zeta * w
+    e, v = 1.0, 0.0
+    out = np.empty(int(steps))
+    for k in range(out.size):
+        out[k] = e
+        v += dt * (-kp * e - kd * v)
+        e += dt * v
+    return out
