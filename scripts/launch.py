@@ -249,6 +249,13 @@ def make_plan(args):
             raise LaunchError(f"-p {node}:{name}: unknown node '{node}'; nodes: "
                               f"{', '.join(params)}")
         params[node][name] = value
+    if args.lockstep:
+        # Each controller answers a state only once the generator's set-point for it has
+        # arrived, so lockstep stays exact across processes (the generator publishes every
+        # 1/rate of sim time; 500 Hz is its default).
+        gen.setdefault('rate', 500.0)
+        for c in names.CONTROLLERS:
+            params[c].setdefault('reference_sync_period', 1.0 / float(gen['rate']))
     return Plan(scenario=sc, robot=robot, controllers=ctrls, switch_times=switch, push=push,
                 duration=duration, nodes=nodes, params=params, scenario_arg=args.scenario)
 

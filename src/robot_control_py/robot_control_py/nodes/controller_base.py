@@ -259,6 +259,12 @@ class ControllerNode(Node):
             'A reference older than this (s of sim time) is stale and the node holds the '
             'measured position instead; 0 = references never go stale.')
         p.declare_float(
+            'reference_sync_period', 0.0, 0.0, 1.0,
+            'Lockstep with a state-synchronous trajectory_generator (sync_to_states): answer '
+            'a state only once a reference stamped later than (state stamp - this period) has '
+            'arrived, so set-points are never late; the generator\'s 1/rate, s. 0 = off. The '
+            'launcher sets it in lockstep.')
+        p.declare_float(
             'activation_timeout', 5.0, 0.1, 60.0,
             'How long to wait for the sim to confirm an activation, s (wall clock); after '
             'that active is set back to false.')
@@ -331,6 +337,7 @@ class ControllerNode(Node):
         self._control_rate = float(get('control_rate').value)
         self._divider = int(get('state_publish_divider').value)
         self._reference_timeout = float(get('reference_timeout').value)
+        self._reference_sync = float(get('reference_sync_period').value)
 
     def describe_law(self):
         """One line naming the law and its effective gains (for logs)."""
@@ -364,6 +371,8 @@ class ControllerNode(Node):
         self._reference_t = None        # state time at which it arrived
         self._new_reference = None      # latest valid reference from the topic
         self.handover_reference = None  # the reference the first command after activation used
+        self._reference_stamp = None    # stamp of the latest valid reference, s
+        self._deferred_state = None     # a state waiting for its set-point (reference_sync)
         self._new_reference_t = None
         self._wrench_raw = None
         self._t_prev = None
@@ -610,6 +619,7 @@ class ControllerNode(Node):
             return
         self._new_reference = ref
         self._new_reference_t = self._t_state
+        self._reference_arrived(msg)
 
     def _convert_joint_reference(self, msg):
         n = self.n
@@ -650,6 +660,7 @@ class ControllerNode(Node):
             return
         self._new_reference = ref
         self._new_reference_t = self._t_state
+        self._reference_arrived(msg)
 
     def _convert_task_reference(self, msg):
         frame = msg.header.frame_id
@@ -715,9 +726,27 @@ class ControllerNode(Node):
     def _on_joint_state(self, msg):
         self._state_msg = msg
         if self.commanding:
+            if self._reference_due(msg):
+                self._deferred_state = msg      # answered when its set-point arrives
+                return
             self._control(msg)
         else:
             self._t_state = stamp_seconds(msg.header.stamp)
+
+    def _reference_due(self, msg):
+        """With ``reference_sync_period``: is the set-point for this state still to come?"""
+        period = self._reference_sync
+        if period <= 0.0 or self._reference_stamp is None:
+            return False
+        return self._reference_stamp <= stamp_seconds(msg.header.stamp) - period + 1e-6
+
+    def _reference_arrived(self, msg):
+        self._reference_stamp = stamp_seconds(msg.header.stamp)
+        deferred = self._deferred_state
+        if deferred is not None and not self._reference_due(deferred):
+            self._deferred_state = None
+            if self.commanding and deferred is self._state_msg:
+                self._control(deferred)
 
     def hold_reference(self, state):
         """Reference that holds the measured state (set-point hand-over).
