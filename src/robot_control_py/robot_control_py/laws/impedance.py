@@ -28,7 +28,7 @@ Damping: explicit per-axis ``damping`` arrays, or from ``damping_ratio`` zeta pe
 import numpy as np
 
 from .base import JointReference
-from .kinematics import as_vector, check_wrench, gain_vector
+from .kinematics import check_wrench, gain_vector, require_finite, shaped
 from .task_space import TaskLaw
 
 
@@ -191,13 +191,16 @@ class JointImpedance(TaskLaw):
         self.feedforward = bool(feedforward)
         self.error = np.zeros(n)
 
-    def _check_reference(self, reference):
+    def _check_reference(self, reference, state):
         if not isinstance(reference, JointReference):
             raise ValueError('JointImpedance needs a JointReference')
-        n = self.n
-        return (as_vector(reference.q, n, 'reference.q'),
-                as_vector(reference.dq, n, 'reference.dq'),
-                as_vector(reference.ddq, n, 'reference.ddq'))
+        shape = (self.n,)
+        ref = (shaped(reference.q, shape, 'reference.q'),
+               shaped(reference.dq, shape, 'reference.dq'),
+               shaped(reference.ddq, shape, 'reference.ddq'))
+        require_finite((*state, *ref), ('state.q', 'state.dq', 'reference.q', 'reference.dq',
+                                        'reference.ddq'))
+        return ref
 
     def damping_matrix(self):
         """Per-joint damping, shape (n,): explicit, or ``2 zeta sqrt(K_i M_ii)``."""

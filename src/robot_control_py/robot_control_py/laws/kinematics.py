@@ -16,6 +16,7 @@ effector applies to the environment (Modern Robotics' ``F_tip``).
 
 import math
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -69,10 +70,7 @@ def pose_error(p_d, R_d, p, R):
     -------
     ndarray, shape (6,)
     """
-    out = np.empty(6)
-    out[:3] = p_d - p
-    out[3:] = so3_error(R_d, R)
-    return out
+    return np.concatenate((p_d - p, pin.log3(R_d.dot(R.T))))
 
 
 # ---------------------------------------------------------------- damped inverses
@@ -100,16 +98,51 @@ def filtered_inverse_eigenvalues(sigma, eps):
     return np.where(s >= eps, 1.0 / np.maximum(s, eps), s / (eps * eps))
 
 
+def psd_factor(A, eps):
+    """Cholesky factor of ``A`` if every eigenvalue of ``A`` exceeds ``eps``, else None.
+
+    ``A - eps I`` has a Cholesky factorisation exactly when the smallest eigenvalue of the
+    symmetric ``A`` is above ``eps``; then ``A`` itself is factorised (Eigen's LLT through
+    eigenpy, which ships with Pinocchio: one call each, cheaper than ``numpy.linalg`` on
+    these small matrices).
+
+    Parameters
+    ----------
+    A : ndarray, shape (k, k)
+        Symmetric (only its lower triangle is read).
+    eps : float
+        Eigenvalue threshold (> 0), units of ``A``.
+
+    Returns
+    -------
+    eigenpy.LLT or None
+        ``.solve(b)`` gives ``A^-1 b``.
+    """
+    if eigenpy.LLT(A - _eye(A.shape[0], eps)).info() != _LLT_OK:
+        return None
+    # A - eps I > 0 with eps > 0, so A > 0 and this factorisation succeeds.
+    return eigenpy.LLT(A)
+
+
+def filtered_inverse_psd(A, eps):
+    """``V diag(filtered_inverse_eigenvalues(s, eps)) V^T`` for ``A = V diag(s) V^T``.
+
+    Equal to ``A^-1`` in every direction with ``s >= eps`` and bounded by ``1/eps``
+    (2-norm); ``A`` is symmetrised first.
+    """
+    s, V = np.linalg.eigh(0.5 * (A + A.T))
+    return (V * filtered_inverse_eigenvalues(s, eps)) @ V.T
+
+
 def damped_inverse_psd(A, eps, out=None):
     """Inverse of a symmetric positive semi-definite matrix, damped near singularity.
 
-    Fast path: ``inv(A)``; if it exists and ``0 < trace(A^-1) <= 1/eps``, the smallest
-    eigenvalue is ``>= 1/trace(A^-1) >= eps`` and the exact inverse is returned. Otherwise
-    the eigen-decomposition ``A = V diag(s) V^T`` gives
-    ``V diag(filtered_inverse_eigenvalues(s, eps)) V^T``, which equals the exact inverse in
-    every direction with ``s >= eps`` and is bounded by ``1/eps`` (2-norm). Used for the
-    operational-space inertia ``Lambda = (J M^-1 J^T)^-1`` (seed 001 / seed 003) and for
-    ``(J J^T)^-1`` in the pseudo-inverse (seed 000).
+    Where every eigenvalue of ``A`` is above ``eps`` (``psd_factor``), the exact inverse
+    from the Cholesky factor; otherwise ``filtered_inverse_psd``, which equals the exact
+    inverse in every direction with eigenvalue ``>= eps`` and is bounded by ``1/eps``
+    (2-norm). The two agree at the threshold, so the result is continuous in ``A``. Used
+    for the operational-space inertia ``Lambda = (J M^-1 J^T)^-1`` (seed 001 / seed 003)
+    and for ``(J J^T)^-1`` in the pseudo-inverse (seed 000).
 
     Parameters
     ----------
@@ -127,22 +160,28 @@ def damped_inverse_psd(A, eps, out=None):
     damped : bool
         True when the damped (eigen) branch was taken.
     """
-    inv = None
-    try:
-        inv = np.linalg.inv(A)
-        tr = inv.trace()
-        if not (0.0 < tr <= 1.0 / eps) or not math.isfinite(tr):
-            inv = None
-    except np.linalg.LinAlgError:
-        inv = None
-    damped = inv is None
-    if damped:
-        s, V = np.linalg.eigh(0.5 * (A + A.T))
-        inv = (V * filtered_inverse_eigenvalues(s, eps)) @ V.T
+    llt = psd_factor(A, eps)
+    damped = llt is None
+    inv = filtered_inverse_psd(A, eps) if damped else llt.solve(_eye(A.shape[0]))
     if out is None:
         return inv, damped
     out[...] = inv
     return out, damped
+
+
+_LLT_OK = eigenpy.ComputationInfo.Success
+_EYES = {}
+
+
+def _eye(k, scale=1.0):
+    """``scale * I``, shape (k, k), read-only and cached."""
+    eye = _EYES.get((k, scale))
+    if eye is None:
+        if len(_EYES) > 64:
+            _EYES.clear()
+        eye = _EYES[k, scale] = scale * np.eye(k)
+        eye.flags.writeable = False
+    return eye
 
 
 def damped_pinv(J, eps=PINV_EPS):
@@ -235,22 +274,62 @@ def _check_orthonormal(R, what, tol):
     gram = (a0 * a0 + a1 * a1 + a2 * a2 - 1.0, b0 * b0 + b1 * b1 + b2 * b2 - 1.0,
             c0 * c0 + c1 * c1 + c2 * c2 - 1.0, a0 * b0 + a1 * b1 + a2 * b2,
             a0 * c0 + a1 * c1 + a2 * c2, b0 * c0 + b1 * c1 + b2 * c2)
-    if det < 0.0 or max(abs(x) for x in gram) > tol:
+    if det < 0.0 or max(gram) > tol or min(gram) < -tol:
         raise ValueError(f'{what} is not a rotation matrix (R R^T != I or det < 0)')
 
 
-def _vector_field(obj, name, size):
+def shaped(value, shape, what):
+    """Return ``value`` as a float array of ``shape`` or raise ValueError (no finiteness check).
+
+    Pair it with ``require_finite``, which checks several arrays in one reduction.
+    """
     try:
-        v = np.asarray(getattr(obj, name, None), dtype=float)
+        v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f'reference.{name} must be a numeric vector of length {size}') from None
-    if v.shape != (size,):
-        raise ValueError(f'reference.{name} must have shape ({size},), got {v.shape}')
+        raise ValueError(f'{what} must be numeric with shape {shape}') from None
+    if v.shape != shape:
+        raise ValueError(f'{what} must have shape {shape}, got {v.shape}')
     return v
 
 
-def check_task_reference(ref):
+def require_finite(arrays, names):
+    """Raise ValueError unless every array of ``arrays`` is finite.
+
+    Parameters
+    ----------
+    arrays : sequence of ndarray
+        1-D arrays (pass ``R.ravel()`` for a matrix).
+    names : sequence of str
+        Their names, for the message.
+
+    Notes
+    -----
+    One concatenation and one sum cover all arrays, which also refuses entries so large
+    (~1e308) that they overflow; the culprit is looked up only on failure.
+    """
+    if math.isfinite(np.concatenate(arrays).sum()):
+        return
+    for name, a in zip(names, arrays):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f'{name} must be finite, got {a}')
+    raise ValueError(f'{", ".join(names)}: values too large (their sum overflows)')
+
+
+_STATE_FIELDS = ('state.q', 'state.dq')
+_REFERENCE_FIELDS = ('reference.position', 'reference.rotation', 'reference.twist',
+                     'reference.accel', 'reference.wrench')
+
+
+def check_task_reference(ref, state=None):
     """Validate a ``TaskReference``.
+
+    Parameters
+    ----------
+    ref : TaskReference
+        Or any object with its attributes.
+    state : (ndarray, ndarray), optional
+        The measured ``(q, dq)``, already shaped: their finiteness is checked in the same
+        reduction as the reference's.
 
     Returns
     -------
@@ -264,23 +343,16 @@ def check_task_reference(ref):
     ValueError
         On a wrong size, a non-finite value or a non-rotation matrix.
     """
-    p = _vector_field(ref, 'position', 3)
-    try:
-        R = np.asarray(getattr(ref, 'rotation', None), dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError('reference.rotation must be a 3x3 rotation matrix') from None
-    if R.shape != (3, 3):
-        raise ValueError(f'reference.rotation must have shape (3, 3), got {R.shape}')
-    twist = _vector_field(ref, 'twist', 6)
-    accel = _vector_field(ref, 'accel', 6)
-    wrench = _vector_field(ref, 'wrench', 6)
-    # One finiteness check for all fields; find the culprit only when it fails.
-    if not math.isfinite(np.concatenate((p, R.ravel(), twist, accel, wrench)).sum()):
-        for name, v in (('position', p), ('rotation', R), ('twist', twist), ('accel', accel),
-                        ('wrench', wrench)):
-            if not np.all(np.isfinite(v)):
-                raise ValueError(f'reference.{name} must be finite, got {v}')
-        raise ValueError('reference values are too large')
+    p = shaped(getattr(ref, 'position', None), (3,), 'reference.position')
+    R = shaped(getattr(ref, 'rotation', None), (3, 3), 'reference.rotation')
+    twist = shaped(getattr(ref, 'twist', None), (6,), 'reference.twist')
+    accel = shaped(getattr(ref, 'accel', None), (6,), 'reference.accel')
+    wrench = shaped(getattr(ref, 'wrench', None), (6,), 'reference.wrench')
+    if state is None:
+        require_finite((p, R.ravel(), twist, accel, wrench), _REFERENCE_FIELDS)
+    else:
+        require_finite((state[0], state[1], p, R.ravel(), twist, accel, wrench),
+                       _STATE_FIELDS + _REFERENCE_FIELDS)
     _check_orthonormal(R, 'reference.rotation', 1e-6)
     axes = np.asarray(getattr(ref, 'motion_axes', None))
     if axes.shape != (6,):
@@ -311,9 +383,10 @@ class TaskDynamics:
     """Per-cycle cache of the joint- and task-space dynamics of one robot.
 
     ``update(q, dq)`` runs one ``pinocchio.computeAllTerms`` pass (M, h = C dq + g, joint
-    Jacobians, kinematics with velocity) plus ``computeMinverse`` and the end-effector frame
-    quantities; everything else is derived from these arrays, so a law evaluates the model
-    once per control period.
+    Jacobians, kinematics with velocity) and reads the end-effector frame quantities;
+    ``M^-1 J^T``, ``Lambda`` and the rest are derived from these arrays on first use (one
+    Cholesky factorisation of ``M`` and one of ``J M^-1 J^T``), so a law evaluates the
+    model once per control period.
 
     The robot obeys (Modern Robotics 8.1 / seed 000, with ``F_tip`` the wrench applied to the
     environment) ``M(q) ddq + h(q, dq) + b dq + J^T F_tip = tau``, and in task space
@@ -333,6 +406,7 @@ class TaskDynamics:
     Attributes (valid after ``update``)
     -----------------------------------
     q, dq : ndarray, shape (n,)
+        The arrays passed to ``update`` (not copied), rad and rad/s.
     M, Minv : ndarray, shape (n, n)
         Joint-space inertia and its inverse, kg m^2.
     h : ndarray, shape (n,)
@@ -385,14 +459,13 @@ class TaskDynamics:
         self.J = self.J6[:m]
         self.jdot_dq = np.zeros(m)
         self.twist = np.zeros(6)
-        self._lam = np.zeros((m, m))
-        self._lam_inv = np.zeros((m, m))
-        self._JMinv = np.zeros((m, n))
-        self._jbar = None
         self._fresh = False
-        self._have_minv = False
-        self._have_lambda = False
+        self._clear()
         self.lambda_damped = False
+
+    def _clear(self):
+        self._M_llt = self._minv = self._minv_jt = self._lam_inv = None
+        self._lam_llt = self._lam = self._jbar = None
 
     def update(self, q, dq):
         """Evaluate the model at ``(q, dq)`` (one Pinocchio pass; call once per cycle).
@@ -411,79 +484,106 @@ class TaskDynamics:
             ``self``.
         """
         model, data = self.model, self.data
-        self.q[:] = q
-        self.dq[:] = dq
-        pin.computeAllTerms(model, data, self.q, self.dq)     # M (full), nle, g, J, v, a(ddq=0)
-        pin.updateFramePlacements(model, data)
-        np.multiply(self.damping, self.dq, out=self.friction)
-        J6 = pin.getFrameJacobian(model, data, self.ee, pin.LOCAL_WORLD_ALIGNED)
-        self.J6 = J6
-        self.J = J6 if self.m == 6 else J6[:self.m]
+        self.q = q = np.asarray(q, dtype=float)
+        self.dq = dq = np.asarray(dq, dtype=float)
+        pin.computeAllTerms(model, data, q, dq)     # M (full), nle, g, J, v, a(ddq=0)
+        pin.updateFramePlacement(model, data, self.ee)
+        self.friction = self.damping * dq
+        J6 = self.J6 = pin.getFrameJacobian(model, data, self.ee, pin.LOCAL_WORLD_ALIGNED)
         acc = pin.getFrameClassicalAcceleration(model, data, self.ee,
                                                 pin.LOCAL_WORLD_ALIGNED).vector
-        self.jdot_dq = acc if self.m == 6 else acc[:self.m]
-        self.twist = J6 @ self.dq
-        self._have_minv = False
-        self._have_lambda = False
-        self._jbar = None
+        if self.m == 6:
+            self.J, self.jdot_dq = J6, acc
+        else:
+            self.J, self.jdot_dq = J6[:self.m], acc[:self.m]
+        # ndarray.dot: cheaper than @ on arrays this small.
+        self.twist = J6.dot(dq)
+        self._clear()
         self._fresh = True
         return self
-
-    @property
-    def Minv(self):
-        """Inverse joint-space inertia ``M^-1``, shape (n, n) (Pinocchio's ABA-based inverse)."""
-        self._need()
-        if not self._have_minv:
-            pin.computeMinverse(self.model, self.data, self.q)
-            self._have_minv = True
-        return self.data.Minv
 
     def _need(self):
         if not self._fresh:
             raise RuntimeError('TaskDynamics.update(q, dq) must be called first')
 
     @property
+    def MinvJt(self):
+        """``M^-1 J^T``, shape (n, m), from one Cholesky factorisation of ``M``."""
+        if self._minv_jt is None:
+            self._need()
+            self._M_llt = eigenpy.LLT(self.M)
+            self._minv_jt = self._M_llt.solve(self.J.T)
+        return self._minv_jt
+
+    @property
+    def Minv(self):
+        """Inverse joint-space inertia ``M^-1``, shape (n, n) (Cholesky factor of ``M``)."""
+        if self._minv is None:
+            self.MinvJt
+            self._minv = self._M_llt.solve(_eye(self.n))
+        return self._minv
+
+    @property
+    def JMinv(self):
+        """``J M^-1``, shape (m, n)."""
+        return self.MinvJt.T
+
+    @property
     def lambda_inv(self):
         """``Lambda^-1 = J M^-1 J^T``, shape (m, m) (seed 001/003 operational space)."""
-        self._need()
-        if not self._have_lambda:
-            self._compute_lambda()
+        if self._lam_inv is None:
+            self._lam_inv = self.J.dot(self.MinvJt)
         return self._lam_inv
+
+    def _factor_lambda(self):
+        li = self.lambda_inv
+        self._lam_llt = psd_factor(li, self.lambda_eps)
+        self.lambda_damped = self._lam_llt is None
+        if self.lambda_damped:
+            self._lam = filtered_inverse_psd(li, self.lambda_eps)
 
     @property
     def Lambda(self):
         """Operational-space inertia ``Lambda = (J M^-1 J^T)^-1``, shape (m, m), damped.
 
-        Exact where every eigenvalue of ``J M^-1 J^T`` is ``>= lambda_eps``; otherwise the
-        filtered inverse of ``damped_inverse_psd`` (``lambda_damped`` is then True), bounded
-        by ``1/lambda_eps`` kg.
+        Exact where every eigenvalue of ``J M^-1 J^T`` is above ``lambda_eps``; otherwise
+        the filtered inverse of ``damped_inverse_psd`` (``lambda_damped`` is then True),
+        bounded by ``1/lambda_eps`` kg.
         """
-        self._need()
-        if not self._have_lambda:
-            self._compute_lambda()
+        if self._lam is None:
+            if self._lam_llt is None:
+                self._factor_lambda()
+            if self._lam is None:
+                self._lam = self._lam_llt.solve(_eye(self.m))
         return self._lam
 
-    def _compute_lambda(self):
-        self._JMinv = JMinv = self.J @ self.Minv
-        self._lam_inv = JMinv @ self.J.T
-        self._lam, self.lambda_damped = damped_inverse_psd(self._lam_inv, self.lambda_eps)
-        self._have_lambda = True
+    def lambda_solve(self, x):
+        """``Lambda x`` for ``x`` of shape (m,) or (m, k), without forming ``Lambda``.
 
-    @property
-    def JMinv(self):
-        """``J M^-1``, shape (m, n) (computed with ``Lambda``)."""
-        self._need()
-        if not self._have_lambda:
-            self._compute_lambda()
-        return self._JMinv
+        Solves with the Cholesky factor of ``J M^-1 J^T`` when it is well conditioned (see
+        ``Lambda`` for the damped case).
+        """
+        if self._lam_llt is None and self._lam is None:
+            self._factor_lambda()
+        if self._lam_llt is not None:
+            return self._lam_llt.solve(x)
+        return self._lam.dot(x)
 
     @property
     def Jbar(self):
         """Dynamically consistent generalised inverse ``Jbar = M^-1 J^T Lambda``, shape (n, m)."""
         if self._jbar is None:
-            lam = self.Lambda
-            self._jbar = self._JMinv.T @ lam
+            self._jbar = self.MinvJt.dot(self.Lambda)
         return self._jbar
+
+    def inverse_dynamics(self, ddq):
+        """``M(q) ddq + h(q, dq)`` by RNEA, shape (n,), N m (a new array).
+
+        Overwrites Pinocchio's velocity and acceleration workspace; the quantities cached by
+        ``update`` (``jdot_dq`` included) are unaffected.
+        """
+        self._need()
+        return pin.rnea(self.model, self.data, self.q, self.dq, ddq).copy()
 
     def null_torque(self, tau0, projection='dynamic'):
         """Project a joint torque into the null space of the task.
@@ -504,7 +604,7 @@ class TaskDynamics:
         ndarray, shape (n,)
         """
         if projection == 'dynamic':
-            return tau0 - self.J.T @ (self.Jbar.T @ tau0)
+            return tau0 - self.J.T.dot(self.Jbar.T.dot(tau0))
         if projection == 'kinematic':
             Jp = damped_pinv(self.J)
             return tau0 - self.J.T @ (Jp.T @ tau0)

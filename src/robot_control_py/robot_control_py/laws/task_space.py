@@ -37,7 +37,7 @@ import numpy as np
 
 from .base import ControlLaw, JointReference
 from .kinematics import (as_vector, check_state, check_task_reference, check_wrench,
-                         damped_pinv, gain_vector, LAMBDA_EPS, PINV_EPS, TaskDynamics)
+                         damped_pinv, gain_vector, LAMBDA_EPS, PINV_EPS, shaped, TaskDynamics)
 
 #: Null-space projections: dynamically consistent (default) or kinematic (for comparison).
 PROJECTIONS = ('dynamic', 'kinematic')
@@ -123,6 +123,7 @@ class TaskLaw(ControlLaw):
         self.dyn = robot if isinstance(robot, TaskDynamics) else TaskDynamics(
             robot, task, lambda_eps)
         self.n, self.m = self.dyn.n, self.dyn.m
+        self._n_shape = (self.n,)
         if projection not in PROJECTIONS:
             raise ValueError(f"projection must be one of {PROJECTIONS}, got '{projection}'")
         self.projection = projection
@@ -130,12 +131,13 @@ class TaskLaw(ControlLaw):
         if posture_kp is None:
             w = gain_vector(posture_frequency, self.n, 'posture_frequency')
             posture_kp = w * w
-        self.posture_kp = gain_vector(posture_kp, self.n, 'posture_kp')
+        self._posture = None
+        self._posture_ff = None
+        self.posture_kp = posture_kp
         if posture_kd is None:
             zeta = gain_vector(posture_damping_ratio, self.n, 'posture_damping_ratio')
             posture_kd = 2.0 * zeta * np.sqrt(self.posture_kp)
-        self.posture_kd = gain_vector(posture_kd, self.n, 'posture_kd')
-        self._posture = None
+        self.posture_kd = posture_kd
         self._hold = None
         self._t_prev = None
         self.rejected = 0
@@ -145,12 +147,33 @@ class TaskLaw(ControlLaw):
     # -------------------------------------------------------------- posture
 
     @property
+    def posture_kp(self):
+        """Null-space posture stiffness per joint, 1/s^2, shape (n,)."""
+        return self._posture_kp
+
+    @posture_kp.setter
+    def posture_kp(self, value):
+        self._posture_kp = gain_vector(value, self.n, 'posture_kp')
+        self._posture_ff = None
+
+    @property
+    def posture_kd(self):
+        """Null-space posture damping per joint, 1/s, shape (n,)."""
+        return self._posture_kd
+
+    @posture_kd.setter
+    def posture_kd(self, value):
+        self._posture_kd = gain_vector(value, self.n, 'posture_kd')
+        self._posture_ff = None
+
+    @property
     def posture(self):
         """Null-space posture ``JointReference`` (None: hold q from ``reset``)."""
         return self._posture
 
     @posture.setter
     def posture(self, ref):
+        self._posture_ff = None
         if ref is None:
             self._posture = None
             return
@@ -162,9 +185,12 @@ class TaskLaw(ControlLaw):
 
     def posture_acceleration(self):
         """``a_0 = ddq_p + kd_n (dq_p - dq) + kp_n (q_p - q)``, shape (n,), rad/s^2."""
-        ref = self._posture if self._posture is not None else self._hold
+        if self._posture_ff is None:
+            # The set-point part ddq_p + kd_n dq_p + kp_n q_p changes only with the posture.
+            ref = self._posture if self._posture is not None else self._hold
+            self._posture_ff = ref.ddq + self.posture_kd * ref.dq + self.posture_kp * ref.q
         d = self.dyn
-        return ref.ddq + self.posture_kd * (ref.dq - d.dq) + self.posture_kp * (ref.q - d.q)
+        return self._posture_ff - self.posture_kd * d.dq - self.posture_kp * d.q
 
     def posture_torque(self):
         """Null-space torque ``N^T M a_0`` (N m, shape (n,)); zero when n <= m."""
@@ -193,14 +219,15 @@ class TaskLaw(ControlLaw):
         """
         q, _ = check_state(state, self.n)
         self._hold = JointReference.hold(q)
+        self._posture_ff = None
         self._t_prev = float(state.t)
         self._reset_integrators()
 
     def _reset_integrators(self):
         """Zero the law's integrator state (subclasses)."""
 
-    def _check_reference(self, reference):
-        return check_task_reference(reference)
+    def _check_reference(self, reference, state):
+        return check_task_reference(reference, state)
 
     def _check_wrench(self, wrench):
         return check_wrench(wrench)
@@ -231,8 +258,10 @@ class TaskLaw(ControlLaw):
             ``rejected`` and no law state changes.
         """
         try:
-            q, dq = check_state(state, self.n)
-            ref = self._check_reference(reference)
+            q = shaped(getattr(state, 'q', None), self._n_shape, 'state.q')
+            dq = shaped(getattr(state, 'dq', None), self._n_shape, 'state.dq')
+            # The state's finiteness is checked with the reference's, in one reduction.
+            ref = self._check_reference(reference, (q, dq))
             w = self._check_wrench(wrench)
             t = float(t)
             if not math.isfinite(t):
@@ -264,10 +293,20 @@ class _TaskServo(TaskLaw):
                  wrench_feedforward=False, **options):
         super().__init__(robot, task, **options)
         self.kp, self.kd = pd_gains(self.m, kp, kd, natural_frequency, damping_ratio)
-        self.ki = gain_vector(ki, self.m, 'ki')
+        self.ki = ki
         self.i_max = gain_vector(i_max, self.m, 'i_max', allow_inf=True)
         self.wrench_feedforward = bool(wrench_feedforward)
         self.e_int = np.zeros(self.m)
+
+    @property
+    def ki(self):
+        """Task integral gain per axis, 1/s^3, shape (m,)."""
+        return self._ki
+
+    @ki.setter
+    def ki(self, value):
+        self._ki = gain_vector(value, self.m, 'ki')
+        self._integrate = bool(self._ki.any())
 
     def _reset_integrators(self):
         self.e_int = np.zeros(self.m)
@@ -278,8 +317,10 @@ class _TaskServo(TaskLaw):
         d = self.dyn
         e = d.task_error(p_d, R_d)
         self.error = e
-        a = accel[:self.m] + self.kd * (twist[:self.m] - d.task_twist()) + self.kp * e
-        if self.ki.any():
+        if self.m < 6:
+            twist, accel = twist[:self.m], accel[:self.m]
+        a = accel + self.kd * (twist - d.task_twist()) + self.kp * e
+        if self._integrate:
             self.e_int = np.clip(self.e_int + e * dt, -self.i_max, self.i_max)
             a += self.ki * self.e_int
         return a
@@ -361,20 +402,23 @@ class OperationalSpace(_TaskServo):
 
     Notes
     -----
-    One cycle evaluates ``J^T Lambda (a_x - Jdot dq - J M^-1 tau_0) + tau_0 + h + b dq``
-    (``= J^T F + N^T tau_0 + h + b dq``), which needs no explicit ``Jbar``.
+    One cycle evaluates ``F = Lambda (a_x - Jdot dq - J a_0)`` and
+    ``tau = M (a_0 + M^-1 J^T F) + h + b dq`` (RNEA), which equals
+    ``J^T Lambda (a_x - Jdot dq) + N^T M a_0 + h + b dq`` and needs no explicit ``Jbar``
+    or ``Lambda`` (``Lambda`` is applied through the Cholesky factor of ``J M^-1 J^T``).
     """
 
     def _compute(self, dt, ref, wrench):
         d = self.dyn
         a = self.task_acceleration(dt, ref)
-        lam = d.Lambda
         if self.n > self.m and self.projection == 'dynamic':
-            tau0 = d.M @ self.posture_acceleration()
-            tau = d.J.T @ (lam @ (a - d.jdot_dq - d.JMinv @ tau0)) + tau0
+            # With tau_0 = M a_0 (so J M^-1 tau_0 = J a_0) and J^T F = M (M^-1 J^T F), the
+            # torque is M (a_0 + M^-1 J^T F) + h: one RNEA call.
+            a0 = self.posture_acceleration()
+            F = d.lambda_solve(a - d.jdot_dq - d.J.dot(a0))
+            tau = d.inverse_dynamics(a0 + d.MinvJt.dot(F))
         else:
-            tau = d.J.T @ (lam @ (a - d.jdot_dq)) + self.posture_torque()
-        tau += d.h
+            tau = d.J.T.dot(d.lambda_solve(a - d.jdot_dq)) + self.posture_torque() + d.h
         if self.friction:
             tau += d.friction
         if self.wrench_feedforward and wrench is not None:
