@@ -33,19 +33,33 @@ def _floors(robot):
         pin.crba(model, data, q)
         pin.nonLinearEffects(model, data, q, dq)
 
+    zero = np.zeros(model.nv)
+
     def task(q, dq):
-        pin.computeAllTerms(model, data, q, dq)
-        pin.updateFramePlacements(model, data)
-        pin.computeMinverse(model, data, q)
+        # TaskDynamics.update: M, v and a with ddq = 0, joint Jacobians, the EE frame.
+        pin.crba(model, data, q)
+        pin.forwardKinematics(model, data, q, dq, zero)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, ee)
         pin.getFrameJacobian(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
         pin.getFrameClassicalAcceleration(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
 
+    def task_rnea(q, dq):
+        task(q, dq)
+        pin.rnea(model, data, q, dq, zero)
+
+    def task_h(q, dq):
+        task(q, dq)
+        pin.nonLinearEffects(model, data, q, dq)
+
+    calls = ('crba + forwardKinematics + computeJointJacobians + updateFramePlacement + '
+             'getFrameJacobian + getFrameClassicalAcceleration')
     return {
         'none': ('no model calls', None),
         'gravity': ('computeGeneralizedGravity', gravity),
         'mass_bias': ('crba + nonLinearEffects', mass_and_bias),
-        'task': ('computeAllTerms + updateFramePlacements + computeMinverse + '
-                 'getFrameJacobian + getFrameClassicalAcceleration', task),
+        'task_rnea': (calls + ' + rnea', task_rnea),
+        'task_h': (calls + ' + nonLinearEffects', task_h),
     }
 
 
@@ -99,21 +113,21 @@ def _laws(robot):
     wrench = np.array([0.5, -0.2, -9.0, 0.01, 0.02, 0.0])
     stiff = [500.0] * 3 + [30.0] * 3
     laws += [
-        ('task_space_id (TaskSpaceInverseDynamics, pose + null space)', 'task',
+        ('task_space_id (TaskSpaceInverseDynamics, pose + null space)', 'task_rnea',
          lambda: (TaskSpaceInverseDynamics(robot), tref, None)),
-        ('osc (OperationalSpace, pose + null space)', 'task',
+        ('osc (OperationalSpace, pose + null space)', 'task_rnea',
          lambda: (OperationalSpace(robot), tref, None)),
-        ('osc_position (OperationalSpace, position + null space)', 'task',
+        ('osc_position (OperationalSpace, position + null space)', 'task_rnea',
          lambda: (OperationalSpace(robot, task='position'), tref, None)),
-        ('force (ForceControl, pose)', 'task',
+        ('force (ForceControl, pose)', 'task_h',
          lambda: (ForceControl(robot, k_fp=0.5, k_fi=5.0), fref, wrench)),
-        ('hybrid (HybridMotionForce, z force)', 'task',
+        ('hybrid (HybridMotionForce, z force)', 'task_h',
          lambda: (HybridMotionForce(robot, k_fp=0.5, k_fi=5.0), fref, wrench)),
-        ('impedance (CartesianImpedance)', 'task',
+        ('impedance (CartesianImpedance)', 'task_h',
          lambda: (CartesianImpedance(robot, stiff), tref, wrench)),
-        ('spring_damper (CartesianSpringDamper)', 'task',
+        ('spring_damper (CartesianSpringDamper)', 'task_h',
          lambda: (CartesianSpringDamper(robot, stiff), tref, wrench)),
-        ('joint_impedance (JointImpedance)', 'task',
+        ('joint_impedance (JointImpedance)', 'task_h',
          lambda: (JointImpedance(robot, kp), jref, None)),
     ]
     return laws, dyn
@@ -206,8 +220,7 @@ def run(quick=False, log=print):
         targets.append({'section': 'compute', 'name': 'operational-space law with null space '
                         '(pose), median per cycle', 'target': f'< {OSC_TARGET_US:g} us',
                         'measured': osc['median_us'], 'unit': 'us', 'passed': passed})
-        if not passed:
-            profiles['osc'] = _profile_osc(robot, states)
+        profiles['osc'] = _profile_osc(robot, states)
     return {'reps': reps, 'timer_overhead_ns': stats(empty)['median'], 'laws': rows,
             'floors': {k: {'calls': d, **(s or {})} for k, (d, s) in floor_stats.items()},
             'targets': targets, 'profiles': profiles}
@@ -237,19 +250,21 @@ def _profile_osc(robot, states):
         return round(float(np.median(ns)) * 1e-3, 2)
 
     stages['whole update'] = med(cycle)
-    stages['TaskDynamics.update (Pinocchio pass + copies)'] = med(lambda: d.update(s.q, s.dq))
-    from robot_control_py.laws.kinematics import check_state, check_task_reference
-    stages['input checks (check_state + check_task_reference)'] = med(
-        lambda: (check_state(s, d.n), check_task_reference(ref)))
-    p = ref.position
-    R = ref.rotation
-    stages['task servo (pose error via log3, PD)'] = med(lambda: law.task_acceleration(1e-3, (
-        p, R, ref.twist, ref.accel, ref.wrench, ref.motion_axes)))
+    stages['TaskDynamics.update (Pinocchio pass)'] = med(lambda: d.update(s.q, s.dq))
+    from robot_control_py.laws.kinematics import check_task_reference
+    stages['input checks (shapes, one finiteness reduction, rotation)'] = med(
+        lambda: check_task_reference(ref, (s.q, s.dq)))
+    checked = check_task_reference(ref)
+    stages['task servo (pose error via log3, PD)'] = med(
+        lambda: law.task_acceleration(1e-3, checked))
+    stages['posture acceleration a_0'] = med(law.posture_acceleration)
+    x = np.ones(d.m)
 
     def lam():
-        d._have_lambda = False
-        return d.Lambda
-    stages['Lambda = (J M^-1 J^T)^-1 (inv + trace check)'] = med(lam)
-    stages['null-space torque N^T M a0 (Jbar)'] = med(
-        lambda: (setattr(d, '_jbar', None), law.posture_torque()))
+        d._clear()
+        return d.lambda_solve(x)
+    stages['Lambda x: LLT(M), M^-1 J^T, J M^-1 J^T, LLT check and solve'] = med(lam)
+    a0 = np.ones(d.n)
+    stages['torque M (a_0 + M^-1 J^T F) + h + b dq (RNEA)'] = med(
+        lambda: d.inverse_dynamics(a0, d.friction))
     return {'cprofile_top': top, 'stages_us': stages}

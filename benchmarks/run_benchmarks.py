@@ -274,8 +274,10 @@ def bounds_text(results, machine):
             f'(laws/task_space.py, laws/kinematics.py; not this benchmark\'s code). Stage '
             f'medians: {parts}. cProfile, share of own time: '
             + '; '.join(f'`{f}` {p:g} %' for f, _, p in prof.get('cprofile_top', [])[:6])
-            + '. Each small numpy call costs 1-3 us here, so the cycle is bounded by the '
-              'number of numpy calls, not by arithmetic.')
+            + '. Each call into numpy, eigenpy or Pinocchio on these 6x7 arrays costs about '
+              '0.3-1 us here, whatever its arithmetic, and a cycle makes about 45 of them '
+              '(shape and finiteness checks, model pass, two Cholesky factorisations, servo, '
+              'RNEA), so the cycle is bounded by the number of calls.')
     direct = results.get('direct')
     if direct and any(not t['passed'] for t in direct['targets']):
         pid = next(r for r in direct['rows'] if r['law'].startswith('joint_pid') and r['record'])

@@ -382,11 +382,11 @@ def check_wrench(wrench, required=False):
 class TaskDynamics:
     """Per-cycle cache of the joint- and task-space dynamics of one robot.
 
-    ``update(q, dq)`` runs one ``pinocchio.computeAllTerms`` pass (M, h = C dq + g, joint
-    Jacobians, kinematics with velocity) and reads the end-effector frame quantities;
-    ``M^-1 J^T``, ``Lambda`` and the rest are derived from these arrays on first use (one
-    Cholesky factorisation of ``M`` and one of ``J M^-1 J^T``), so a law evaluates the
-    model once per control period.
+    ``update(q, dq)`` runs CRBA (``M``), forward kinematics with ``ddq = 0`` and the joint
+    Jacobians, and reads the end-effector frame quantities. The rest is computed on first
+    use and kept until the next ``update``: ``h`` and ``g`` (RNEA), ``M^-1 J^T`` and
+    ``Lambda`` (one Cholesky factorisation of ``M`` and one of ``J M^-1 J^T``). A law thus
+    evaluates the model once per control period, and only the parts it uses.
 
     The robot obeys (Modern Robotics 8.1 / seed 000, with ``F_tip`` the wrench applied to the
     environment) ``M(q) ddq + h(q, dq) + b dq + J^T F_tip = tau``, and in task space
@@ -449,12 +449,11 @@ class TaskDynamics:
         self.dq = np.zeros(n)
         # Views of Pinocchio's workspace: refreshed in place by every update.
         self.M = data.M
-        self.h = data.nle
-        self.g = data.g
         oMf = data.oMf[self.ee]
         self.p = oMf.translation
         self.R = oMf.rotation
         self.friction = np.zeros(n)
+        self._zero = np.zeros(n)
         self.J6 = np.zeros((6, n))
         self.J = self.J6[:m]
         self.jdot_dq = np.zeros(m)
@@ -464,6 +463,7 @@ class TaskDynamics:
         self.lambda_damped = False
 
     def _clear(self):
+        self._h = self._g = None
         self._M_llt = self._minv = self._minv_jt = self._lam_inv = None
         self._lam_llt = self._lam = self._jbar = None
 
@@ -471,7 +471,8 @@ class TaskDynamics:
         """Evaluate the model at ``(q, dq)`` (one Pinocchio pass; call once per cycle).
 
         ``M``, ``h``, ``g``, ``p`` and ``R`` are views of the Pinocchio workspace and change
-        with the next ``update``; ``M^-1``, ``Lambda`` and ``Jbar`` are computed on first use.
+        with the next ``update``; ``h``, ``g``, ``M^-1``, ``Lambda`` and ``Jbar`` are
+        computed on first use.
 
         Parameters
         ----------
@@ -486,7 +487,9 @@ class TaskDynamics:
         model, data = self.model, self.data
         self.q = q = np.asarray(q, dtype=float)
         self.dq = dq = np.asarray(dq, dtype=float)
-        pin.computeAllTerms(model, data, q, dq)     # M (full), nle, g, J, v, a(ddq=0)
+        pin.crba(model, data, q)                            # M
+        pin.forwardKinematics(model, data, q, dq, self._zero)   # v, a (ddq = 0)
+        pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, self.ee)
         self.friction = self.damping * dq
         J6 = self.J6 = pin.getFrameJacobian(model, data, self.ee, pin.LOCAL_WORLD_ALIGNED)
@@ -505,6 +508,22 @@ class TaskDynamics:
     def _need(self):
         if not self._fresh:
             raise RuntimeError('TaskDynamics.update(q, dq) must be called first')
+
+    @property
+    def h(self):
+        """``C(q, dq) dq + g(q)``, shape (n,), N m (computed on first use)."""
+        if self._h is None:
+            self._need()
+            self._h = pin.nonLinearEffects(self.model, self.data, self.q, self.dq)
+        return self._h
+
+    @property
+    def g(self):
+        """Gravity torques ``g(q)``, shape (n,), N m (computed on first use)."""
+        if self._g is None:
+            self._need()
+            self._g = pin.computeGeneralizedGravity(self.model, self.data, self.q)
+        return self._g
 
     @property
     def MinvJt(self):
@@ -576,14 +595,15 @@ class TaskDynamics:
             self._jbar = self.MinvJt.dot(self.Lambda)
         return self._jbar
 
-    def inverse_dynamics(self, ddq):
-        """``M(q) ddq + h(q, dq)`` by RNEA, shape (n,), N m (a new array).
+    def inverse_dynamics(self, ddq, tau_extra=None):
+        """``M(q) ddq + h(q, dq) (+ tau_extra)`` by RNEA, shape (n,), N m (a new array).
 
         Overwrites Pinocchio's velocity and acceleration workspace; the quantities cached by
         ``update`` (``jdot_dq`` included) are unaffected.
         """
         self._need()
-        return pin.rnea(self.model, self.data, self.q, self.dq, ddq).copy()
+        tau = pin.rnea(self.model, self.data, self.q, self.dq, ddq)
+        return tau.copy() if tau_extra is None else tau + tau_extra
 
     def null_torque(self, tau0, projection='dynamic'):
         """Project a joint torque into the null space of the task.

@@ -377,7 +377,10 @@ class TaskSpaceInverseDynamics(_TaskServo):
         if self.n > self.m:
             a0 = self.posture_acceleration()
             ddq += a0 - Jp @ (d.J @ a0)
-        return d.M @ ddq + self.bias() + self._wrench_torque(wrench)
+        tau = d.inverse_dynamics(ddq, d.friction if self.friction else None)   # M ddq + h
+        if self.wrench_feedforward and wrench is not None:
+            tau += d.J.T.dot(wrench[:self.m])
+        return tau
 
 
 class OperationalSpace(_TaskServo):
@@ -416,11 +419,12 @@ class OperationalSpace(_TaskServo):
             # torque is M (a_0 + M^-1 J^T F) + h: one RNEA call.
             a0 = self.posture_acceleration()
             F = d.lambda_solve(a - d.jdot_dq - d.J.dot(a0))
-            tau = d.inverse_dynamics(a0 + d.MinvJt.dot(F))
+            tau = d.inverse_dynamics(a0 + d.MinvJt.dot(F),
+                                     d.friction if self.friction else None)
         else:
             tau = d.J.T.dot(d.lambda_solve(a - d.jdot_dq)) + self.posture_torque() + d.h
-        if self.friction:
-            tau += d.friction
+            if self.friction:
+                tau += d.friction
         if self.wrench_feedforward and wrench is not None:
             tau += d.J.T @ wrench[:self.m]
         return tau
