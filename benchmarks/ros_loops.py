@@ -23,6 +23,7 @@ controller nodes in one executor, like ``scripts/launch.py --one-process``) and 
 processes (rate from the steps and wall stamps of /sim/status).
 """
 
+import math
 import os
 import struct
 import time
@@ -201,11 +202,12 @@ def realtime(context, env, log_dir, controller='joint_pid_controller', duration=
 
 def realtime_unmonitored(context, env, log_dir, controller='joint_pid_controller',
                          duration=10.0, log=print):
-    """Section 2 without a reader on the loop topics: the rate from /sim/status only.
+    """Section 2 without a reader on the loop topics: everything from /sim/status.
 
     The monitor costs the two-core machine about 0.3-0.4 core at 1 kHz; this run shows the
-    loop without that load (no latency: that needs the loop topics). ``controller=None``
-    runs the sim alone (safe hold): its own capacity at 1 kHz.
+    loop without that load. The rate, the latency (the sim times each state's publication
+    to the command echoing its stamp) and the in-time fraction come from the sim's status
+    windows. ``controller=None`` runs the sim alone (safe hold): its own capacity at 1 kHz.
     """
     children = Children(log_dir)
     monitor = Monitor(context, loop_topics=False)
@@ -240,6 +242,18 @@ def realtime_unmonitored(context, env, log_dir, controller='joint_pid_controller
         rates = [m.achieved_rate for _, m in window if m.achieved_rate > 0]
         result['sim_status_achieved_rate'] = stats(rates)
         result['sim_status_message'] = window[-1][1].message if window else ''
+        # The sim's own latency windows (about 1 s each): state published -> its command.
+        timed = [m for _, m in window if math.isfinite(m.latency_p50)]
+        if timed:
+            result['sim_latency_ms'] = {
+                'windows': len(timed),
+                'p50': 1e3 * float(np.median([m.latency_p50 for m in timed])),
+                'p99': 1e3 * float(np.median([m.latency_p99 for m in timed])),
+                'p99_worst_window': 1e3 * max(m.latency_p99 for m in timed),
+                'max': 1e3 * max(m.latency_max for m in timed)}
+            result['commands_in_time'] = float(np.median([m.commands_in_time for m in timed]))
+        if window:
+            result['overruns'] = int(window[-1][1].overruns - window[0][1].overruns)
         result['duration_s'] = duration
     finally:
         result['exit_codes'] = children.stop()

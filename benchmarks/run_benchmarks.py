@@ -31,6 +31,7 @@ Usage::
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -130,21 +131,29 @@ def run_ros_sections(which, args, log):
             log('  [joint_pid_controller, no reader on the loop topics]')
             quiet = ros_loops.realtime_unmonitored(ctx, env, log_dir, 'joint_pid_controller',
                                                    secs, log=log)
-            log(f'  -> {quiet["achieved_rate_hz"]:.1f} Hz from /sim/status')
+            lat = quiet.get('sim_latency_ms', {})
+            log(f'  -> {quiet["achieved_rate_hz"]:.1f} Hz from /sim/status, latency p50 '
+                f'{lat.get("p50", math.nan):.3f} ms p99 {lat.get("p99", math.nan):.3f} ms '
+                f'(timed by the sim)')
             log('  [the sim alone, safe hold, no reader on the loop topics]')
             alone = ros_loops.realtime_unmonitored(ctx, env, log_dir, None,
                                                    min(secs, 8.0), log=log)
             log(f'  -> {alone["achieved_rate_hz"]:.1f} Hz from /sim/status')
-            main = runs[0]
+            # The targets come from the run without a third reader on the loop topics (the
+            # monitor's reader takes about 0.4 of the two cores); its latency is timed by
+            # the sim itself from the echoed stamps.
+            p99 = quiet.get('sim_latency_ms', {}).get('p99', math.inf)
             targets = [
-                {'section': 'realtime', 'name': 'achieved rate at 1 kHz (joint_pid_controller)',
+                {'section': 'realtime', 'name': 'achieved rate at 1 kHz (joint_pid_controller, '
+                 'no reader on the loop topics)',
                  'target': f'>= {ros_loops.REALTIME_TARGET_HZ:g} Hz',
-                 'measured': main['achieved_rate_hz'], 'unit': 'Hz',
-                 'passed': main['achieved_rate_hz'] >= ros_loops.REALTIME_TARGET_HZ},
+                 'measured': quiet['achieved_rate_hz'], 'unit': 'Hz',
+                 'passed': quiet['achieved_rate_hz'] >= ros_loops.REALTIME_TARGET_HZ},
                 {'section': 'realtime', 'name': 'state-to-command latency p99 '
-                 '(joint_pid_controller)', 'target': f'< {ros_loops.LATENCY_TARGET_MS:g} ms',
-                 'measured': main['latency_ms']['p99'], 'unit': 'ms',
-                 'passed': main['latency_ms']['p99'] < ros_loops.LATENCY_TARGET_MS}]
+                 '(joint_pid_controller, timed by the sim)',
+                 'target': f'< {ros_loops.LATENCY_TARGET_MS:g} ms',
+                 'measured': p99, 'unit': 'ms',
+                 'passed': p99 < ros_loops.LATENCY_TARGET_MS}]
             out['realtime'] = {'runs': runs, 'unmonitored': quiet, 'sim_alone': alone,
                                'targets': targets, 'stale_installs': stale}
         if 'lockstep' in which:
@@ -296,10 +305,13 @@ def bounds_text(results, machine):
         r = rt['runs'][0]
         cpu = r.get('cpu_share', {})
         cpu_text = ', '.join(f'{k} {100 * v:.0f} %' for k, v in cpu.items() if v is not None)
+        q = rt.get('unmonitored') or {}
         out.append(
-            f'- **Real time at 1 kHz** ({fmt(r["achieved_rate_hz"])} Hz, latency p99 '
-            f'{fmt(r["latency_ms"]["p99"])} ms): CPU use in the window (one core = 100 %): '
-            f'{cpu_text}, on {cores} usable cores with load average '
+            f'- **Real time at 1 kHz** ({fmt(q.get("achieved_rate_hz"))} Hz, latency p99 '
+            f'{fmt(q.get("sim_latency_ms", {}).get("p99"))} ms timed by the sim without a '
+            f'reader; with the monitor reading the loop topics {fmt(r["achieved_rate_hz"])} '
+            f'Hz, p99 {fmt(r["latency_ms"]["p99"])} ms). With the monitor, CPU use in the '
+            f'window (one core = 100 %): {cpu_text}, on {cores} usable cores with load average '
             f'{machine["load_average_start"]} at the start (other work on the machine '
             f'competes for the same cores). Controller response (state published -> command '
             f'published) p50 {fmt(r["controller_response_ms"]["median"])} ms, p99 '
@@ -436,10 +448,18 @@ def write_markdown(path, report):
                              'states without command', 'CPU (1 core = 100 %)'], rows))
         q = rt.get('unmonitored')
         if q:
-            lines += ['', f'Without a reader on the loop topics (rate from /sim/status, '
-                          f'{q["controller"]}, {fmt(q["duration_s"])} s): '
+            lat = q.get('sim_latency_ms', {})
+            lines += ['', f'**Without a reader on the loop topics** (the targets; everything '
+                          f'from /sim/status, {q["controller"]}, {fmt(q["duration_s"])} s): '
                           f'{fmt(q["achieved_rate_hz"])} periods/s, /sim/status achieved_rate '
-                          f'median {fmt(q["sim_status_achieved_rate"]["median"])} Hz; CPU '
+                          f'median {fmt(q["sim_status_achieved_rate"]["median"])} Hz; '
+                          f'latency timed by the sim (state published -> its command received; '
+                          f'medians of {fmt(lat.get("windows"))} one-second windows) p50 '
+                          f'{fmt(lat.get("p50"))} ms, p99 {fmt(lat.get("p99"))} ms (worst '
+                          f'window {fmt(lat.get("p99_worst_window"))} ms), max '
+                          f'{fmt(lat.get("max"))} ms; commands in time '
+                          f'{100 * q.get("commands_in_time", 0):.1f} %; '
+                          f'{fmt(q.get("overruns"))} overrun(s); CPU '
                       + ', '.join(f'{k} {100 * v:.0f} %' for k, v in q['cpu_share'].items()
                                   if v is not None)
                       + f'; last status: "{q["sim_status_message"]}".']

@@ -327,6 +327,32 @@ def test_two_lockstep_runs_are_bit_identical(executor):
     assert np.abs(moved).max() > 1e-3                       # the runs did something
 
 
+def test_status_reports_the_state_to_command_latency_and_stale_commands(executor):
+    sim = _start(executor)
+    d = Driver(executor)
+    delay = 0.003
+    d.wait_connected(sim)
+
+    def answer(msg):
+        time.sleep(delay)                   # a controller that takes 3 ms to answer
+        return sim.core.dyn.gravity(_q(msg))
+    d.policy = answer
+    first = d.last_status(lambda s: s.commands_in_time > 0.0, timeout=10.0)
+    # The next full window of answered states.
+    st = d.last_status(lambda s: s.commands_in_time > 0.0 and s.steps > first.steps + 100,
+                       timeout=10.0)
+    # The sim times its state's publication to the command echoing that stamp.
+    assert delay <= st.latency_p50 <= st.latency_p99 <= st.latency_max < 1.0
+    assert st.commands_in_time > 0.95            # lockstep: every answer is to the newest state
+    assert st.overruns == 0 and st.stale_commands == 0
+    d.policy = None
+    d.send(np.zeros(7), stamp=d.states[0].header.stamp)     # answers an old state
+    st = d.last_status(lambda s: s.stale_commands == 1)
+    # Without answers in a window the latency is NaN and nothing was in time.
+    st = d.last_status(lambda s: math.isnan(s.latency_p50), timeout=5.0)
+    assert math.isnan(st.latency_max) and st.commands_in_time == 0.0
+
+
 def test_reset_recovers_from_a_forced_divergence(executor):
     sim = _start(executor)
     d = Driver(executor)

@@ -13,7 +13,9 @@ conventions are documented in ``docs/sim.md``.
 """
 
 from array import array
+import collections
 import math
+import sys
 import threading
 import time
 
@@ -45,6 +47,11 @@ MAX_LATE_PERIODS = 5
 LOCKSTEP_REPUBLISH = 0.5
 #: Status period, s (and on every change).
 STATUS_PERIOD = 1.0
+#: Recent states remembered to match command stamps, and latencies kept per status window.
+LATENCY_HISTORY = 32
+#: Seconds a Python thread may hold the GIL while another waits (sim_node process).
+GIL_SWITCH_INTERVAL = 1e-4
+MAX_LATENCIES = 100_000
 #: ``active_controller`` value that accepts commands from any sender (driving by hand).
 ANY_CONTROLLER = '*'
 
@@ -157,6 +164,13 @@ class SimNode(Node):
         self.ignored_commands = 0
         self.stale_commands = 0
         self._last_rejection = ''
+        # Latency of the commands (guarded by _cond): (stamp, monotonic publish time) of the
+        # recent states, and this status window's latencies and in-time answers.
+        self._sent = collections.deque(maxlen=LATENCY_HISTORY)
+        self._latencies = []
+        self._in_time = 0
+        self._states_sent = 0
+        self._latency_stats = (math.nan, math.nan, math.nan, 0.0)
         # Loop state (guarded by lock).
         self._paused = False
         self._holding = True
@@ -346,17 +360,40 @@ class SimNode(Node):
             self.get_logger().warning(reason, throttle_duration_sec=1.0)
             return
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        now = time.monotonic()
         with self._cond:
+            self._record_latency(stamp, now)
             if self._lockstep and stamp != self._stamp_ns:
                 self.stale_commands += 1
                 return
-            self._pending = _Command(data, stamp, time.monotonic())
+            self._pending = _Command(data, stamp, now)
             if not self._lockstep:
                 self._cond.notify_all()
         if self._lockstep:
             # Step right here: handing the command to the loop thread costs a GIL hand-off
             # (milliseconds) per cycle.
             self._lockstep_advance()
+
+    def _record_latency(self, stamp, now):
+        """Latency of a valid command answering one of the recent states; _cond held."""
+        for ns, t_pub in reversed(self._sent):
+            if ns == stamp:
+                if len(self._latencies) < MAX_LATENCIES:
+                    self._latencies.append(now - t_pub)
+                # In time: it answers the newest state, so it beat the next one.
+                self._in_time += ns == self._stamp_ns
+                return
+
+    def _latency_window(self):
+        """p50, p99, max latency (s) and in-time fraction of this window; then restart it."""
+        with self._cond:
+            lat, in_time, sent = self._latencies, self._in_time, self._states_sent
+            self._latencies, self._in_time, self._states_sent = [], 0, 0
+        if lat:
+            p50, p99 = np.percentile(lat, (50.0, 99.0))
+            # An answer may fall in the window after its state's: clip the fraction at 1.
+            return float(p50), float(p99), float(max(lat)), min(1.0, in_time / max(sent, 1))
+        return math.nan, math.nan, math.nan, 0.0
 
     def _order(self, joint_names):
         """Sim index of each name in a command, or the reason it is not usable."""
@@ -634,6 +671,9 @@ class SimNode(Node):
         sec, nsec = divmod(ns, 1_000_000_000)
         with self._cond:
             self._stamp_ns = ns
+            # Taken before the publish: an answer may arrive before publish() returns.
+            self._sent.append((ns, time.monotonic()))
+            self._states_sent += 1
         js = self._js
         js.header.stamp.sec, js.header.stamp.nanosec = sec, nsec
         js.position = array('d', s.q.tobytes())
@@ -668,6 +708,7 @@ class SimNode(Node):
             if dt >= 0.5 * STATUS_PERIOD:        # a window long enough to mean something
                 self._achieved = (self._periods - p0) / dt
                 self._rtf = (core.t - t0) / dt
+                self._latency_stats = self._latency_window()
                 self._window = (now, self._periods, core.t)
             self._status_next = now + STATUS_PERIOD
         self._status_sig = sig
@@ -688,6 +729,10 @@ class SimNode(Node):
         msg.steps = core.steps
         msg.rejected_commands = self.rejected_commands
         msg.ignored_commands = self.ignored_commands
+        msg.overruns = self._overruns
+        msg.stale_commands = self.stale_commands
+        (msg.latency_p50, msg.latency_p99, msg.latency_max,
+         msg.commands_in_time) = self._latency_stats
         self._status_pub.publish(msg)
 
     def _status_message(self):
@@ -718,6 +763,9 @@ class SimNode(Node):
 def main(args=None):
     """Entry point of the ``sim_node`` executable (``ros2 run robot_sim_py sim_node``)."""
     rclpy.init(args=args)
+    # Two Python threads share the GIL here (the real-time loop and the executor taking the
+    # commands): the default 5 ms switch interval would hold a command back for periods.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     node = None
     try:
         node = SimNode()
