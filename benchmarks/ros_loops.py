@@ -243,7 +243,13 @@ def realtime_unmonitored(context, env, log_dir, controller='joint_pid_controller
         result['sim_status_achieved_rate'] = stats(rates)
         result['sim_status_message'] = window[-1][1].message if window else ''
         # The sim's own latency windows (about 1 s each): state published -> its command.
-        timed = [m for _, m in window if math.isfinite(m.latency_p50)]
+        # Every status message repeats the last closed window: keep each window once.
+        timed, seen = [], set()
+        for _, m in window:
+            key = (m.latency_p50, m.latency_p99, m.latency_max, m.commands_in_time)
+            if math.isfinite(m.latency_p50) and key not in seen:
+                seen.add(key)
+                timed.append(m)
         if timed:
             result['sim_latency_ms'] = {
                 'windows': len(timed),
