@@ -15,7 +15,6 @@ conventions are documented in ``docs/sim.md``.
 from array import array
 import collections
 import math
-import sys
 import threading
 import time
 
@@ -49,8 +48,6 @@ LOCKSTEP_REPUBLISH = 0.5
 STATUS_PERIOD = 1.0
 #: Recent states remembered to match command stamps, and latencies kept per status window.
 LATENCY_HISTORY = 32
-#: Seconds a Python thread may hold the GIL while another waits (sim_node process).
-GIL_SWITCH_INTERVAL = 1e-4
 MAX_LATENCIES = 100_000
 #: ``active_controller`` value that accepts commands from any sender (driving by hand).
 ANY_CONTROLLER = '*'
@@ -763,9 +760,6 @@ class SimNode(Node):
 def main(args=None):
     """Entry point of the ``sim_node`` executable (``ros2 run robot_sim_py sim_node``)."""
     rclpy.init(args=args)
-    # Two Python threads share the GIL here (the real-time loop and the executor taking the
-    # commands): the default 5 ms switch interval would hold a command back for periods.
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     node = None
     try:
         node = SimNode()
