@@ -219,7 +219,9 @@ def run(quick=False, log=print):
         passed = osc['median_us'] < OSC_TARGET_US
         targets.append({'section': 'compute', 'name': 'operational-space law with null space '
                         '(pose), median per cycle', 'target': f'< {OSC_TARGET_US:g} us',
-                        'measured': osc['median_us'], 'unit': 'us', 'passed': passed})
+                        'measured': osc['median_us'], 'unit': 'us', 'passed': passed,
+                        'floor': f'{osc["floor_median_us"]:.2f} us (ratio '
+                                 f'{osc["ratio_to_floor"]:.1f})'})
         profiles['osc'] = _profile_osc(robot, states)
     return {'reps': reps, 'timer_overhead_ns': stats(empty)['median'], 'laws': rows,
             'floors': {k: {'calls': d, **(s or {})} for k, (d, s) in floor_stats.items()},

@@ -26,6 +26,8 @@ processes (rate from the steps and wall stamps of /sim/status).
 import math
 import os
 import struct
+import sys
+import threading
 import time
 
 import numpy as np
@@ -418,4 +420,159 @@ def lockstep_one_process(duration=5.0, executor_kind='single', profile=False, lo
                 pass
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
+    return result
+
+
+# ---------------------------------------------------------------- the bare rclpy floor
+
+class Pinger:
+    """Sends JointState pings and times the echoed JointCommand pongs (by stamp).
+
+    ``lockstep``: the next ping goes out from the pong callback (a lockstep round trip).
+    Otherwise ``run_realtime`` sends pings at ``RATE`` from a thread with absolute deadlines,
+    as the sim's real-time loop does.
+    """
+
+    def __init__(self, context, lockstep):
+        import rclpy
+        from rclpy.qos import QoSProfile
+        from sensor_msgs.msg import JointState
+
+        from robot_interfaces_msgs.msg import JointCommand
+        from echo_node import PING, PONG
+        self.node = rclpy.create_node('bench_pinger', context=context)
+        qos = QoSProfile(depth=10)
+        self.pub = self.node.create_publisher(JointState, PING, qos)
+        self.node.create_subscription(JointCommand, PONG, self._on_pong, qos)
+        self.lockstep = lockstep
+        self.msg = JointState()
+        self.msg.name = [f'panda_joint{i}' for i in range(1, 8)]
+        self.msg.position = self.msg.velocity = self.msg.effort = [0.0] * 7
+        self.k = 0
+        self.sent = {}
+        self.rtt = []
+        self.lock = threading.Lock()
+
+    def ping(self):
+        self.k += 1
+        self.msg.header.stamp.sec, self.msg.header.stamp.nanosec = divmod(self.k, 1_000_000_000)
+        with self.lock:
+            self.sent[self.k] = time.monotonic()
+        self.pub.publish(self.msg)
+
+    def _on_pong(self, msg):
+        now = time.monotonic()
+        k = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with self.lock:
+            t0 = self.sent.pop(k, None)
+        if t0 is not None:
+            self.rtt.append(now - t0)
+        if self.lockstep and k == self.k:
+            self.ping()
+
+    def run_realtime(self, stop):
+        """Ping at RATE until ``stop`` (an Event) is set; return the pings sent."""
+        period, start, k = 1.0 / RATE, time.monotonic(), 0
+        while not stop.is_set():
+            self.ping()
+            k += 1
+            delay = start + k * period - time.monotonic()
+            if delay > 0.0:
+                stop.wait(delay)
+            elif delay < -5 * period:
+                start, k = time.monotonic(), 0
+        return self.k
+
+    def destroy(self):
+        self.node.destroy_node()
+
+
+def _spin(ex, seconds):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.02)
+
+
+def pingpong(context, env, log_dir, where='cross', mode='lockstep', duration=5.0,
+             executor_kind='single', log=print):
+    """The rclpy/DDS floor: a bare echo answering pings, no work per message.
+
+    where : 'one' (pinger and echo in one executor) or 'cross' (echo in a child process)
+    mode : 'lockstep' (cycles per second of serial round trips) or 'realtime' (pings at
+        1 kHz; round-trip latency)
+    """
+    import rclpy
+    from rclpy.context import Context
+    from echo_node import Echo
+    own = None
+    if where == 'one':
+        own = Context()
+        rclpy.init(context=own)
+        context = own
+    if executor_kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        ex = EventsExecutor(context=context)
+    else:
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor(context=context)
+    children = Children(log_dir)
+    pinger = Pinger(context, mode == 'lockstep')
+    echo = None
+    result = {'where': where, 'mode': mode, 'executor': executor_kind}
+    try:
+        ex.add_node(pinger.node)
+        if where == 'one':
+            echo = Echo(context)
+            ex.add_node(echo.node)
+        else:
+            script = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'echo_node.py')
+            child = children.start('bench_echo', [sys.executable, script], env)
+            result['pids'] = {'pinger': os.getpid(), 'echo': child.pid}
+        deadline = time.monotonic() + 60.0
+        while pinger.pub.get_subscription_count() == 0 or not pinger.rtt:
+            if time.monotonic() > deadline:
+                raise RuntimeError('the echo did not answer within 60 s')
+            if where == 'cross':
+                children.check_alive()
+            if not pinger.rtt and (pinger.k == 0 or time.monotonic() - pinger.sent.get(
+                    pinger.k, time.monotonic()) > 0.2):
+                pinger.ping()
+            ex.spin_once(timeout_sec=0.02)
+        _spin(ex, 0.5)
+        pinger.rtt.clear()
+        cpu = CpuMeter(result.get('pids', {'process': os.getpid()}))
+        t0, k0 = time.monotonic(), pinger.k
+        if mode == 'lockstep':
+            pinger.ping()
+            _spin(ex, duration)
+        else:
+            stop = threading.Event()
+            thread = threading.Thread(target=pinger.run_realtime, args=(stop,), daemon=True)
+            thread.start()
+            _spin(ex, duration)
+            stop.set()
+            thread.join(timeout=2.0)
+        wall = time.monotonic() - t0
+        result['cpu_share'] = cpu.shares()
+        result['duration_s'] = wall
+        result['pings_per_s'] = (pinger.k - k0) / wall
+        result['answers_per_s'] = len(pinger.rtt) / wall
+        result['round_trip_ms'] = stats(pinger.rtt, 1e3)
+        log(f'  bare rclpy echo, {where} process(es), {mode}, {executor_kind}: '
+            f'{result["answers_per_s"]:,.0f} answers/s, round trip p50 '
+            f'{result["round_trip_ms"]["median"]:.3f} ms p99 '
+            f'{result["round_trip_ms"]["p99"]:.3f} ms')
+    finally:
+        for n in (pinger.node, echo.node if echo else None):
+            if n is not None:
+                try:
+                    ex.remove_node(n)
+                except Exception:                              # noqa: B902 - teardown
+                    pass
+        pinger.destroy()
+        if echo is not None:
+            echo.node.destroy_node()
+        result['exit_codes'] = children.stop()
+        if own is not None:
+            rclpy.try_shutdown(context=own)
     return result

@@ -139,6 +139,9 @@ def run_ros_sections(which, args, log):
             alone = ros_loops.realtime_unmonitored(ctx, env, log_dir, None,
                                                    min(secs, 8.0), log=log)
             log(f'  -> {alone["achieved_rate_hz"]:.1f} Hz from /sim/status')
+            log('  [floor: a bare rclpy echo in a child process, pinged at 1 kHz]')
+            floor_rt = ros_loops.pingpong(ctx, env, log_dir, 'cross', 'realtime', secs,
+                                          log=log)
             # The targets come from the run without a third reader on the loop topics (the
             # monitor's reader takes about 0.4 of the two cores); its latency is timed by
             # the sim itself from the echoed stamps.
@@ -148,13 +151,16 @@ def run_ros_sections(which, args, log):
                  'no reader on the loop topics)',
                  'target': f'>= {ros_loops.REALTIME_TARGET_HZ:g} Hz',
                  'measured': quiet['achieved_rate_hz'], 'unit': 'Hz',
+                 'floor': f'{fmt(floor_rt["answers_per_s"])} answers/s',
                  'passed': quiet['achieved_rate_hz'] >= ros_loops.REALTIME_TARGET_HZ},
                 {'section': 'realtime', 'name': 'state-to-command latency p99 '
                  '(joint_pid_controller, timed by the sim)',
                  'target': f'< {ros_loops.LATENCY_TARGET_MS:g} ms',
                  'measured': p99, 'unit': 'ms',
+                 'floor': f'round trip p99 {fmt(floor_rt["round_trip_ms"]["p99"])} ms',
                  'passed': p99 < ros_loops.LATENCY_TARGET_MS}]
             out['realtime'] = {'runs': runs, 'unmonitored': quiet, 'sim_alone': alone,
+                               'floor': floor_rt,
                                'targets': targets, 'stale_installs': stale}
         if 'lockstep' in which:
             secs = 2.0 if args.quick else 5.0
@@ -173,16 +179,23 @@ def run_ros_sections(which, args, log):
                                              3.0 if args.quick else 8.0, profile=profile,
                                              log=log)
             log(f'  -> across processes: {cross["cycles_per_s"]:,.0f} cycles/s')
+            log('  [floor: a bare rclpy echo, lockstep round trips]')
+            floors = {(w, k): ros_loops.pingpong(ctx, env, log_dir, w, 'lockstep', secs, k,
+                                                 log=log)
+                      for w, k in (('one', 'single'), ('one', 'events'), ('cross', 'single'))}
             targets = [
                 {'section': 'lockstep', 'name': 'lockstep, one process (SingleThreadedExecutor)',
                  'target': f'>= {ros_loops.LOCKSTEP_ONE_TARGET:,.0f} cycles/s',
                  'measured': one[0]['cycles_per_s'], 'unit': 'cycles/s',
+                 'floor': f'{fmt(floors["one", "single"]["answers_per_s"])} cycles/s',
                  'passed': one[0]['cycles_per_s'] >= ros_loops.LOCKSTEP_ONE_TARGET},
                 {'section': 'lockstep', 'name': 'lockstep, across processes',
                  'target': f'>= {ros_loops.LOCKSTEP_CROSS_TARGET:,.0f} cycles/s',
                  'measured': cross['cycles_per_s'], 'unit': 'cycles/s',
+                 'floor': f'{fmt(floors["cross", "single"]["answers_per_s"])} cycles/s',
                  'passed': cross['cycles_per_s'] >= ros_loops.LOCKSTEP_CROSS_TARGET}]
             out['lockstep'] = {'one_process': one, 'cross_process': cross,
+                               'floors': [floors[k] for k in sorted(floors)],
                                'stale_installs': stale, 'targets': targets}
     finally:
         rclpy.try_shutdown(context=ctx)
@@ -332,7 +345,8 @@ def bounds_text(results, machine):
             + (f' The sim alone (no controller, no reader) ran '
                f'{fmt(rt["sim_alone"]["achieved_rate_hz"])} periods/s using '
                f'{100 * (rt["sim_alone"]["cpu_share"].get("sim") or 0):.0f} % of a core.'
-               if rt.get('sim_alone') else ''))
+               if rt.get('sim_alone') else '')
+            + _floor_text([rt['floor']] if rt.get('floor') else [], 'pinged at 1 kHz'))
     ls = results.get('lockstep')
     if ls and any(not t['passed'] for t in ls['targets']):
         one = ls['one_process'][0]
@@ -350,8 +364,26 @@ def bounds_text(results, machine):
                       f'two nodes in one process ran {fmt(r["cycles_per_s"])} cycles/s: the '
                       f'SingleThreadedExecutor rebuilds its wait set in Python on every '
                       f'spin (see the profile).'
-                      for r in ls['one_process'] if r['executor'] == 'events'))
+                      for r in ls['one_process'] if r['executor'] == 'events')
+            + _floor_text(ls.get('floors', []), 'lockstep'))
     return '\n'.join(out)
+
+
+def _floor_text(floors, what):
+    """One sentence on the bare rclpy echo runs of a section (the ROS floor)."""
+    if not floors:
+        return ''
+    parts = []
+    for f in floors:
+        where = 'in one process' if f['where'] == 'one' else 'across processes'
+        rate = (f'{fmt(f["answers_per_s"])} round trips/s' if f['mode'] == 'lockstep' else
+                f'{fmt(f["answers_per_s"])} answers/s to {fmt(f["pings_per_s"])} pings/s')
+        parts.append(f'{where} with the {f["executor"]} executor {rate} (round trip p50 '
+                     f'{fmt(f["round_trip_ms"]["median"])} ms, p99 '
+                     f'{fmt(f["round_trip_ms"]["p99"])} ms)')
+    return (f' **Floor:** a bare rclpy echo (no work per message) reached, {what}, '
+            + '; '.join(parts) + ', so the target is out of reach of rclpy on this machine '
+            'whatever the nodes do when it lies above the floor.')
 
 
 def _machine_line(section):
@@ -390,8 +422,12 @@ def write_markdown(path, report):
     rows = []
     for t in report['targets']:
         rows.append([t['name'], t['target'], f'{fmt(t["measured"])} {t["unit"]}',
-                     'pass' if t['passed'] else '**miss**'])
-    lines.append(_table(['measurement', 'target', 'measured', ''], rows))
+                     t.get('floor', '-'), 'pass' if t['passed'] else '**miss**'])
+    lines.append(_table(['measurement', 'target', 'measured', 'floor (same run)', ''], rows))
+    lines += ['', 'Floors: the Pinocchio calls a law makes (section 1); for the ROS sections '
+              'a bare rclpy echo (`benchmarks/echo_node.py`: one subscription, one publisher, '
+              'the same message types and QoS, no work per message) answering pings, which '
+              'is the best rclpy and DDS do on this machine.']
     if report['errors']:
         lines += ['', 'Sections that failed: ' + '; '.join(
             f'{k}: {v}' for k, v in report['errors'].items())]

@@ -274,7 +274,10 @@ def _check_orthonormal(R, what, tol):
     gram = (a0 * a0 + a1 * a1 + a2 * a2 - 1.0, b0 * b0 + b1 * b1 + b2 * b2 - 1.0,
             c0 * c0 + c1 * c1 + c2 * c2 - 1.0, a0 * b0 + a1 * b1 + a2 * b2,
             a0 * c0 + a1 * c1 + a2 * c2, b0 * c0 + b1 * c1 + b2 * c2)
-    if det < 0.0 or max(gram) > tol or min(gram) < -tol:
+    # Written so that NaN fails too: this check also covers the matrix's finiteness.
+    if not (det > 0.0 and max(gram) <= tol and min(gram) >= -tol):
+        if not np.all(np.isfinite(R)):
+            raise ValueError(f'{what} must be finite, got {R.tolist()}')
         raise ValueError(f'{what} is not a rotation matrix (R R^T != I or det < 0)')
 
 
@@ -316,8 +319,8 @@ def require_finite(arrays, names):
 
 
 _STATE_FIELDS = ('state.q', 'state.dq')
-_REFERENCE_FIELDS = ('reference.position', 'reference.rotation', 'reference.twist',
-                     'reference.accel', 'reference.wrench')
+_REFERENCE_FIELDS = ('reference.position', 'reference.twist', 'reference.accel',
+                     'reference.wrench')
 
 
 def check_task_reference(ref, state=None):
@@ -348,10 +351,11 @@ def check_task_reference(ref, state=None):
     twist = shaped(getattr(ref, 'twist', None), (6,), 'reference.twist')
     accel = shaped(getattr(ref, 'accel', None), (6,), 'reference.accel')
     wrench = shaped(getattr(ref, 'wrench', None), (6,), 'reference.wrench')
+    # The rotation's finiteness is part of its orthonormality check.
     if state is None:
-        require_finite((p, R.ravel(), twist, accel, wrench), _REFERENCE_FIELDS)
+        require_finite((p, twist, accel, wrench), _REFERENCE_FIELDS)
     else:
-        require_finite((state[0], state[1], p, R.ravel(), twist, accel, wrench),
+        require_finite((state[0], state[1], p, twist, accel, wrench),
                        _STATE_FIELDS + _REFERENCE_FIELDS)
     _check_orthonormal(R, 'reference.rotation', 1e-6)
     axes = np.asarray(getattr(ref, 'motion_axes', None))

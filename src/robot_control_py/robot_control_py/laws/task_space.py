@@ -34,6 +34,7 @@ stay finite and bounded at and near singular configurations.
 import math
 
 import numpy as np
+import pinocchio as pin
 
 from .base import ControlLaw, JointReference
 from .kinematics import (as_vector, check_state, check_task_reference, check_wrench,
@@ -41,6 +42,12 @@ from .kinematics import (as_vector, check_state, check_task_reference, check_wre
 
 #: Null-space projections: dynamically consistent (default) or kinematic (for comparison).
 PROJECTIONS = ('dynamic', 'kinematic')
+
+
+def _frozen(gains):
+    """``gains`` made read-only: laws cache products of their gains, so change by assignment."""
+    gains.flags.writeable = False
+    return gains
 
 
 def pd_gains(m, kp=None, kd=None, natural_frequency=10.0, damping_ratio=1.0, what='task'):
@@ -153,7 +160,7 @@ class TaskLaw(ControlLaw):
 
     @posture_kp.setter
     def posture_kp(self, value):
-        self._posture_kp = gain_vector(value, self.n, 'posture_kp')
+        self._posture_kp = _frozen(gain_vector(value, self.n, 'posture_kp'))
         self._posture_ff = None
 
     @property
@@ -163,7 +170,7 @@ class TaskLaw(ControlLaw):
 
     @posture_kd.setter
     def posture_kd(self, value):
-        self._posture_kd = gain_vector(value, self.n, 'posture_kd')
+        self._posture_kd = _frozen(gain_vector(value, self.n, 'posture_kd'))
         self._posture_ff = None
 
     @property
@@ -186,11 +193,13 @@ class TaskLaw(ControlLaw):
     def posture_acceleration(self):
         """``a_0 = ddq_p + kd_n (dq_p - dq) + kp_n (q_p - q)``, shape (n,), rad/s^2."""
         if self._posture_ff is None:
-            # The set-point part ddq_p + kd_n dq_p + kp_n q_p changes only with the posture.
+            # The set-point part ddq_p + kd_n dq_p + kp_n q_p changes only with the posture;
+            # the feedback part is [diag(kp_n) diag(kd_n)] [q; dq].
             ref = self._posture if self._posture is not None else self._hold
             self._posture_ff = ref.ddq + self.posture_kd * ref.dq + self.posture_kp * ref.q
+            self._posture_gain = np.hstack((np.diag(self.posture_kp), np.diag(self.posture_kd)))
         d = self.dyn
-        return self._posture_ff - self.posture_kd * d.dq - self.posture_kp * d.q
+        return self._posture_ff - self._posture_gain.dot(np.concatenate((d.q, d.dq)))
 
     def posture_torque(self):
         """Null-space torque ``N^T M a_0`` (N m, shape (n,)); zero when n <= m."""
@@ -292,11 +301,32 @@ class _TaskServo(TaskLaw):
                  natural_frequency=10.0, damping_ratio=1.0, task='pose',
                  wrench_feedforward=False, **options):
         super().__init__(robot, task, **options)
+        self._servo_gain = None
         self.kp, self.kd = pd_gains(self.m, kp, kd, natural_frequency, damping_ratio)
         self.ki = ki
         self.i_max = gain_vector(i_max, self.m, 'i_max', allow_inf=True)
         self.wrench_feedforward = bool(wrench_feedforward)
         self.e_int = np.zeros(self.m)
+
+    @property
+    def kp(self):
+        """Task stiffness per axis, 1/s^2, shape (m,) (read-only array; assign to change)."""
+        return self._kp
+
+    @kp.setter
+    def kp(self, value):
+        self._kp = _frozen(gain_vector(value, self.m, 'kp'))
+        self._servo_gain = None
+
+    @property
+    def kd(self):
+        """Task damping per axis, 1/s, shape (m,) (read-only array; assign to change)."""
+        return self._kd
+
+    @kd.setter
+    def kd(self, value):
+        self._kd = _frozen(gain_vector(value, self.m, 'kd'))
+        self._servo_gain = None
 
     @property
     def ki(self):
@@ -315,11 +345,17 @@ class _TaskServo(TaskLaw):
         """Servo ``a_x = xdd_d + Kd (xd_d - xd) + Kp e + Ki int e``, shape (m,) (seed 000)."""
         p_d, R_d, twist, accel, _, _ = ref
         d = self.dyn
-        e = d.task_error(p_d, R_d)
-        self.error = e
-        if self.m < 6:
-            twist, accel = twist[:self.m], accel[:self.m]
-        a = accel + self.kd * (twist - d.task_twist()) + self.kp * e
+        if self._servo_gain is None:
+            self._servo_gain = np.hstack((np.diag(self._kd), np.diag(self._kp)))
+        # Error state x = [xd_d - xd; x_e] with x_e = [p_d - p; log(R_d R^T)] (so3_error),
+        # and a_x = xdd_d + [diag(kd) diag(kp)] x: one matrix product for the PD.
+        if self.m == 6:
+            x = np.concatenate((twist - d.twist, p_d - d.p, pin.log3(R_d.dot(d.R.T))))
+        else:
+            x = np.concatenate((twist[:3] - d.twist[:3], p_d - d.p))
+            accel = accel[:3]
+        e = self.error = x[self.m:]
+        a = accel + self._servo_gain.dot(x)
         if self._integrate:
             self.e_int = np.clip(self.e_int + e * dt, -self.i_max, self.i_max)
             a += self.ki * self.e_int
