@@ -17,7 +17,7 @@ from robot_control_py.laws.impedance import (CartesianImpedance, CartesianSpring
                                              JointImpedance)
 from robot_control_py.laws.kinematics import (damped_inverse_psd, damped_pinv,
                                               filtered_inverse_eigenvalues, pose_error,
-                                              so3_error, TaskDynamics)
+                                              psd_factor, so3_error, TaskDynamics)
 from robot_control_py.laws.task_space import (OperationalSpace, pd_gains,
                                               TaskSpaceInverseDynamics)
 from robot_control_py.model import Dynamics, load_robot
@@ -135,6 +135,23 @@ def test_damped_inverse_is_bounded_at_a_singular_matrix_and_exact_elsewhere():
     np.testing.assert_allclose(inv, inv.T, atol=1e-12)
 
 
+def test_damped_branch_is_taken_exactly_below_the_eigenvalue_threshold():
+    rng = np.random.default_rng(41)
+    V = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+    eps = 1e-2
+    for factor, damped in ((1 + 1e-6, False), (1 - 1e-6, True)):
+        s = np.array([eps * factor, 0.1, 0.5, 1.0, 2.0, 40.0])
+        A = (V * s) @ V.T
+        inv, was_damped = damped_inverse_psd(A, eps)
+        assert was_damped == damped
+        expected = (V * np.where(s >= eps, 1.0 / s, s / eps ** 2)) @ V.T
+        np.testing.assert_allclose(inv, expected, rtol=1e-6, atol=1e-9)
+    # The exact branch is the inverse, the damped one stays continuous at the threshold.
+    assert psd_factor(np.diag([2.0, 3.0]), 1.0) is not None
+    assert psd_factor(np.diag([2.0, 1.0]), 1.0) is None
+    assert psd_factor(np.diag([2.0, -1.0]), 1.0) is None
+
+
 def test_filtered_inverse_is_continuous_at_the_threshold_and_peaks_at_one_over_eps():
     eps = 0.1
     below, above = filtered_inverse_eigenvalues([eps * (1 - 1e-9), eps * (1 + 1e-9)], eps)
@@ -201,6 +218,58 @@ def test_lambda_and_dynamically_consistent_projection(panda):
     # The kinematic projection I - J^T (J^+)^T does leak into the task.
     leak = J @ Minv @ td.null_torque(np.full(7, 10.0), projection='kinematic')
     assert np.abs(leak).max() > 1e-3
+
+
+def test_lambda_solve_rnea_torque_and_caches(panda, ur5):
+    rng = np.random.default_rng(42)
+    td = TaskDynamics(panda)
+    st = _random_state(panda, rng)
+    td.update(st.q, st.dq)
+    x = rng.normal(size=6)
+    np.testing.assert_allclose(td.lambda_solve(x), td.Lambda @ x, rtol=1e-9)
+    np.testing.assert_allclose(td.MinvJt, td.Minv @ td.J.T, atol=1e-9)
+    jdq = td.jdot_dq.copy()
+    ddq = rng.normal(size=7)
+    tau = td.inverse_dynamics(ddq, td.friction)
+    np.testing.assert_allclose(tau, td.M @ ddq + td.h + td.friction, atol=1e-9)
+    np.testing.assert_array_equal(td.jdot_dq, jdq)     # RNEA leaves the cache alone
+    # At a singular configuration the damped branch serves lambda_solve as well.
+    tu = TaskDynamics(ur5)
+    tu.update(np.array([0.0, -1.571, 0.0, -1.571, 0.0, 0.0]), np.zeros(6))
+    y = tu.lambda_solve(x)
+    assert tu.lambda_damped and np.all(np.isfinite(y))
+    np.testing.assert_allclose(y, tu.Lambda @ x, rtol=1e-12)
+    assert np.linalg.norm(y) <= np.linalg.norm(x) / tu.lambda_eps * (1 + 1e-9)
+
+
+def test_gain_and_posture_changes_reach_the_cached_products(panda):
+    rng = np.random.default_rng(43)
+    st = _random_state(panda, rng)
+    pose = Dynamics(panda).ee_pose(st.q)
+    ref = TaskReference(pose.translation + [0.01, 0.0, -0.02], pose.rotation)
+    law = OperationalSpace(panda)
+    law.reset(st)
+    tau0 = law.update(0.0, st, ref)
+    with pytest.raises(ValueError):
+        law.kp[0] = 1.0                   # read-only: the law caches products of its gains
+    law.kp = 4.0 * law.kp
+    fresh = OperationalSpace(panda, kp=law.kp, kd=law.kd)
+    fresh.reset(st)
+    np.testing.assert_allclose(law.update(0.0, st, ref), fresh.update(0.0, st, ref),
+                               atol=1e-9)
+    assert np.abs(law.command - tau0).max() > 1e-3
+    # A new posture or posture gain changes the null-space torque at once.
+    law.posture = st.q + 0.1
+    fresh.posture = st.q + 0.1
+    np.testing.assert_allclose(law.update(0.0, st, ref), fresh.update(0.0, st, ref),
+                               atol=1e-9)
+    law.posture_kp = 2.0 * law.posture_kp
+    fresh = OperationalSpace(panda, kp=law.kp, kd=law.kd, posture_kp=law.posture_kp,
+                             posture_kd=law.posture_kd)
+    fresh.reset(st)
+    fresh.posture = st.q + 0.1
+    np.testing.assert_allclose(law.update(0.0, st, ref), fresh.update(0.0, st, ref),
+                               atol=1e-9)
 
 
 # ---------------------------------------------------------------- hybrid projection
