@@ -381,9 +381,8 @@ def _floor_text(floors, what):
         parts.append(f'{where} with the {f["executor"]} executor {rate} (round trip p50 '
                      f'{fmt(f["round_trip_ms"]["median"])} ms, p99 '
                      f'{fmt(f["round_trip_ms"]["p99"])} ms)')
-    return (f' **Floor:** a bare rclpy echo (no work per message) reached, {what}, '
-            + '; '.join(parts) + ', so the target is out of reach of rclpy on this machine '
-            'whatever the nodes do when it lies above the floor.')
+    return (f' **Floor** (what rclpy and DDS do here with no work per message): a bare '
+            f'rclpy echo reached, {what}, ' + '; '.join(parts) + '.')
 
 
 def _machine_line(section):
