@@ -44,10 +44,21 @@ from .kinematics import (as_vector, check_state, check_task_reference, check_wre
 PROJECTIONS = ('dynamic', 'kinematic')
 
 
-def _frozen(gains):
-    """``gains`` made read-only: laws cache products of their gains, so change by assignment."""
-    gains.flags.writeable = False
-    return gains
+def _gain_property(name, size, cache, doc):
+    """A gain vector attribute: validated, read-only, and clearing ``cache`` when assigned.
+
+    The laws cache products of their gains (the servo's gain matrix, the posture set-point
+    term), so a gain changes by assignment (``law.kp = ...``), never in place.
+    """
+    attr = '_' + name
+
+    def set_gain(self, value):
+        gains = gain_vector(value, getattr(self, size), name)
+        gains.flags.writeable = False
+        setattr(self, attr, gains)
+        setattr(self, cache, None)
+    return property(lambda self: getattr(self, attr), set_gain,
+                    doc=doc + ' Read-only array: assign to change.')
 
 
 def pd_gains(m, kp=None, kd=None, natural_frequency=10.0, damping_ratio=1.0, what='task'):
@@ -153,25 +164,10 @@ class TaskLaw(ControlLaw):
 
     # -------------------------------------------------------------- posture
 
-    @property
-    def posture_kp(self):
-        """Null-space posture stiffness per joint, 1/s^2, shape (n,)."""
-        return self._posture_kp
-
-    @posture_kp.setter
-    def posture_kp(self, value):
-        self._posture_kp = _frozen(gain_vector(value, self.n, 'posture_kp'))
-        self._posture_ff = None
-
-    @property
-    def posture_kd(self):
-        """Null-space posture damping per joint, 1/s, shape (n,)."""
-        return self._posture_kd
-
-    @posture_kd.setter
-    def posture_kd(self, value):
-        self._posture_kd = _frozen(gain_vector(value, self.n, 'posture_kd'))
-        self._posture_ff = None
+    posture_kp = _gain_property('posture_kp', 'n', '_posture_ff',
+                                'Null-space posture stiffness per joint, 1/s^2, shape (n,).')
+    posture_kd = _gain_property('posture_kd', 'n', '_posture_ff',
+                                'Null-space posture damping per joint, 1/s, shape (n,).')
 
     @property
     def posture(self):
@@ -308,25 +304,8 @@ class _TaskServo(TaskLaw):
         self.wrench_feedforward = bool(wrench_feedforward)
         self.e_int = np.zeros(self.m)
 
-    @property
-    def kp(self):
-        """Task stiffness per axis, 1/s^2, shape (m,) (read-only array; assign to change)."""
-        return self._kp
-
-    @kp.setter
-    def kp(self, value):
-        self._kp = _frozen(gain_vector(value, self.m, 'kp'))
-        self._servo_gain = None
-
-    @property
-    def kd(self):
-        """Task damping per axis, 1/s, shape (m,) (read-only array; assign to change)."""
-        return self._kd
-
-    @kd.setter
-    def kd(self, value):
-        self._kd = _frozen(gain_vector(value, self.m, 'kd'))
-        self._servo_gain = None
+    kp = _gain_property('kp', 'm', '_servo_gain', 'Task stiffness per axis, 1/s^2, shape (m,).')
+    kd = _gain_property('kd', 'm', '_servo_gain', 'Task damping per axis, 1/s, shape (m,).')
 
     @property
     def ki(self):
