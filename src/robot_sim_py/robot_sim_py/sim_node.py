@@ -46,8 +46,9 @@ MAX_LATE_PERIODS = 5
 LOCKSTEP_REPUBLISH = 0.5
 #: Status period, s (and on every change).
 STATUS_PERIOD = 1.0
-#: Recent states remembered to match command stamps, and latencies kept per status window.
-LATENCY_HISTORY = 32
+#: Recent states remembered to match command stamps (0.5 s at 1 kHz: a later answer is not
+#: timed), and latencies kept per status window.
+LATENCY_HISTORY = 512
 MAX_LATENCIES = 100_000
 #: ``active_controller`` value that accepts commands from any sender (driving by hand).
 ANY_CONTROLLER = '*'
