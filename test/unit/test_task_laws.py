@@ -242,6 +242,30 @@ def test_lambda_solve_rnea_torque_and_caches(panda, ur5):
     assert np.linalg.norm(y) <= np.linalg.norm(x) / tu.lambda_eps * (1 + 1e-9)
 
 
+@pytest.mark.parametrize('task', ['pose', 'position'])
+@pytest.mark.parametrize('projection', ['dynamic', 'kinematic'])
+def test_operational_torque_is_the_seed_003_formula(panda, task, projection):
+    rng = np.random.default_rng(44)
+    st = _random_state(panda, rng)
+    law = OperationalSpace(panda, task=task, projection=projection)
+    law.reset(st)
+    law.posture = st.q + rng.normal(size=7) * 0.1
+    d = law.dyn.update(st.q, st.dq)
+    m = law.m
+    a, w = rng.normal(size=m), rng.normal(size=m) * 5.0
+    J, M, lam = d.J, d.M, d.Lambda
+    if projection == 'dynamic':
+        null = np.eye(7) - J.T @ (np.linalg.inv(M) @ J.T @ lam).T
+    else:
+        null = np.eye(7) - J.T @ np.linalg.pinv(J).T
+    posture = null @ (M @ law.posture_acceleration())
+    bias = d.h + d.friction
+    for a_in, w_in, F in ((a, w, lam @ (a - d.jdot_dq) + w), (None, w, w),
+                          (a, None, lam @ (a - d.jdot_dq))):
+        np.testing.assert_allclose(law.operational_torque(a_in, w_in),
+                                   J.T @ F + bias + posture, atol=1e-7)
+
+
 def test_gain_and_posture_changes_reach_the_cached_products(panda):
     rng = np.random.default_rng(43)
     st = _random_state(panda, rng)

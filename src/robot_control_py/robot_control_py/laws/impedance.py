@@ -104,13 +104,11 @@ class CartesianImpedance(_CartesianBase):
         return 2.0 * self.damping_ratio * np.sqrt(self.stiffness * self.inertia)
 
     def _compute(self, dt, ref, wrench):
-        d = self.dyn
         F_tip = wrench[:self.m]
         e, ed = self._errors(ref)
         a = ref[3][:self.m] + (self.damping_matrix() * ed + self.stiffness * e - F_tip) \
             / self.inertia
-        F = d.Lambda @ (a - d.jdot_dq) + F_tip
-        return d.J.T @ F + self.bias() + self.posture_torque()
+        return self.operational_torque(a, F_tip)
 
 
 class CartesianSpringDamper(_CartesianBase):
@@ -151,12 +149,9 @@ class CartesianSpringDamper(_CartesianBase):
         return 2.0 * self.damping_ratio * np.sqrt(self.stiffness * lam)
 
     def _compute(self, dt, ref, wrench):
-        d = self.dyn
         e, ed = self._errors(ref)
         F = self.stiffness * e + self.damping_matrix() * ed
-        if self.feedforward:
-            F = F + d.Lambda @ (ref[3][:self.m] - d.jdot_dq)
-        return d.J.T @ F + self.bias() + self.posture_torque()
+        return self.operational_torque(ref[3][:self.m] if self.feedforward else None, F)
 
 
 class JointImpedance(TaskLaw):

@@ -203,6 +203,38 @@ class TaskLaw(ControlLaw):
             return np.zeros(self.n)
         return self.dyn.null_torque(self.dyn.M @ self.posture_acceleration(), self.projection)
 
+    def operational_torque(self, a=None, wrench=None):
+        """``J^T (Lambda (a - Jdot dq) + wrench) + h + b dq + N^T M a_0``, shape (n,), N m.
+
+        The operational-space torque of seed 003 (``tau = J^T F + N^T tau_0`` with
+        ``F = Lambda (a - Jdot dq) + wrench`` and ``tau_0 = M a_0``) plus the model bias
+        (``b dq`` only with ``friction``). With the dynamic projection on a redundant arm it
+        is evaluated as ``M (a_0 + M^-1 J^T G) + h + b dq`` with
+        ``G = Lambda (a - Jdot dq - J a_0) + wrench`` (``N^T M a_0 = M a_0 - J^T Lambda J a_0``
+        and ``J^T G = M M^-1 J^T G``): one RNEA call, and ``Lambda`` applied through its
+        Cholesky factor.
+
+        Parameters
+        ----------
+        a : ndarray, shape (m,), optional
+            Task acceleration, m/s^2 and rad/s^2 (None: no task inertia term).
+        wrench : ndarray, shape (m,), optional
+            Task wrench added to ``F``, N and N m.
+        """
+        d = self.dyn
+        if self.n > self.m and self.projection == 'dynamic':
+            a0 = self.posture_acceleration()
+            x = -d.J.dot(a0) if a is None else a - d.jdot_dq - d.J.dot(a0)
+            G = d.lambda_solve(x)
+            if wrench is not None:
+                G += wrench
+            return d.inverse_dynamics(a0 + d.MinvJt.dot(G),
+                                      d.friction if self.friction else None)
+        F = np.zeros(self.m) if a is None else d.lambda_solve(a - d.jdot_dq)
+        if wrench is not None:
+            F = F + wrench
+        return d.J.T.dot(F) + self.posture_torque() + self.bias()
+
     def bias(self):
         """Model torque ``h(q, dq) + b dq`` (or ``h`` without friction), shape (n,), N m."""
         d = self.dyn
@@ -420,26 +452,13 @@ class OperationalSpace(_TaskServo):
 
     Notes
     -----
-    One cycle evaluates ``F = Lambda (a_x - Jdot dq - J a_0)`` and
-    ``tau = M (a_0 + M^-1 J^T F) + h + b dq`` (RNEA), which equals
+    One cycle is ``TaskLaw.operational_torque(a_x)``: ``F = Lambda (a_x - Jdot dq - J a_0)``
+    and ``tau = M (a_0 + M^-1 J^T F) + h + b dq`` (RNEA), which equals
     ``J^T Lambda (a_x - Jdot dq) + N^T M a_0 + h + b dq`` and needs no explicit ``Jbar``
     or ``Lambda`` (``Lambda`` is applied through the Cholesky factor of ``J M^-1 J^T``).
     """
 
     def _compute(self, dt, ref, wrench):
-        d = self.dyn
         a = self.task_acceleration(dt, ref)
-        if self.n > self.m and self.projection == 'dynamic':
-            # With tau_0 = M a_0 (so J M^-1 tau_0 = J a_0) and J^T F = M (M^-1 J^T F), the
-            # torque is M (a_0 + M^-1 J^T F) + h: one RNEA call.
-            a0 = self.posture_acceleration()
-            F = d.lambda_solve(a - d.jdot_dq - d.J.dot(a0))
-            tau = d.inverse_dynamics(a0 + d.MinvJt.dot(F),
-                                     d.friction if self.friction else None)
-        else:
-            tau = d.J.T.dot(d.lambda_solve(a - d.jdot_dq)) + self.posture_torque() + d.h
-            if self.friction:
-                tau += d.friction
-        if self.wrench_feedforward and wrench is not None:
-            tau += d.J.T @ wrench[:self.m]
-        return tau
+        feedforward = self.wrench_feedforward and wrench is not None
+        return self.operational_torque(a, wrench[:self.m] if feedforward else None)
