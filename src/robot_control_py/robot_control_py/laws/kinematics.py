@@ -53,7 +53,7 @@ def so3_error(R_d, R):
     ndarray, shape (3,)
         Rotation vector, rad, norm in [0, pi].
     """
-    return np.asarray(pin.log3(R_d @ R.T), dtype=float)
+    return pin.log3(R_d.dot(R.T))
 
 
 def pose_error(p_d, R_d, p, R):
@@ -70,7 +70,7 @@ def pose_error(p_d, R_d, p, R):
     -------
     ndarray, shape (6,)
     """
-    return np.concatenate((p_d - p, pin.log3(R_d.dot(R.T))))
+    return np.concatenate((p_d - p, so3_error(R_d, R)))
 
 
 # ---------------------------------------------------------------- damped inverses

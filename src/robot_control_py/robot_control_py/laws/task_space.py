@@ -34,11 +34,11 @@ stay finite and bounded at and near singular configurations.
 import math
 
 import numpy as np
-import pinocchio as pin
 
 from .base import ControlLaw, JointReference
 from .kinematics import (as_vector, check_state, check_task_reference, check_wrench,
-                         damped_pinv, gain_vector, LAMBDA_EPS, PINV_EPS, shaped, TaskDynamics)
+                         damped_pinv, gain_vector, LAMBDA_EPS, PINV_EPS, shaped, so3_error,
+                         TaskDynamics)
 
 #: Null-space projections: dynamically consistent (default) or kinematic (for comparison).
 PROJECTIONS = ('dynamic', 'kinematic')
@@ -358,10 +358,10 @@ class _TaskServo(TaskLaw):
         d = self.dyn
         if self._servo_gain is None:
             self._servo_gain = np.hstack((np.diag(self._kd), np.diag(self._kp)))
-        # Error state x = [xd_d - xd; x_e] with x_e = [p_d - p; log(R_d R^T)] (so3_error),
-        # and a_x = xdd_d + [diag(kd) diag(kp)] x: one matrix product for the PD.
+        # Error state x = [xd_d - xd; x_e] with x_e = [p_d - p; log(R_d R^T)], and
+        # a_x = xdd_d + [diag(kd) diag(kp)] x: one matrix product for the PD.
         if self.m == 6:
-            x = np.concatenate((twist - d.twist, p_d - d.p, pin.log3(R_d.dot(d.R.T))))
+            x = np.concatenate((twist - d.twist, p_d - d.p, so3_error(R_d, d.R)))
         else:
             x = np.concatenate((twist[:3] - d.twist[:3], p_d - d.p))
             accel = accel[:3]
@@ -425,9 +425,7 @@ class TaskSpaceInverseDynamics(_TaskServo):
             a0 = self.posture_acceleration()
             ddq += a0 - Jp @ (d.J @ a0)
         tau = d.inverse_dynamics(ddq, d.friction if self.friction else None)   # M ddq + h
-        if self.wrench_feedforward and wrench is not None:
-            tau += d.J.T.dot(wrench[:self.m])
-        return tau
+        return tau + self._wrench_torque(wrench)
 
 
 class OperationalSpace(_TaskServo):
