@@ -612,8 +612,12 @@ class ControllerNode(Node):
         return RobotState(stamp_seconds(msg.header.stamp), q, dq, tau)
 
     def _on_joint_reference(self, msg):
+        self._take_reference(msg, self._convert_joint_reference)
+
+    def _take_reference(self, msg, convert):
+        """Store ``convert(msg)`` as the next set-point, or count the rejection."""
         try:
-            ref = self._convert_joint_reference(msg)
+            ref = convert(msg)
         except ValueError as exc:
             self._reject('reference', str(exc))
             return
@@ -653,14 +657,7 @@ class ControllerNode(Node):
         return JointReference(*out)
 
     def _on_task_reference(self, msg):
-        try:
-            ref = self._convert_task_reference(msg)
-        except ValueError as exc:
-            self._reject('reference', str(exc))
-            return
-        self._new_reference = ref
-        self._new_reference_t = self._t_state
-        self._reference_arrived(msg)
+        self._take_reference(msg, self._convert_task_reference)
 
     def _convert_task_reference(self, msg):
         frame = msg.header.frame_id
