@@ -156,6 +156,26 @@ def test_real_time_states_names_order_rate_and_topics(executor):
     assert d.active and d.active[-1].data == ME
 
 
+@pytest.mark.parametrize('max_catch_up', [1.0, 0.01])
+def test_real_time_catches_up_after_a_stall_within_max_catch_up(executor, max_catch_up):
+    sim = _start(executor, lockstep=False, max_catch_up=max_catch_up)
+    stall = 0.3
+    assert spin_until(executor, lambda: sim.core.t > 0.05)
+    with sim.lock:                          # the loop cannot step: a stalled machine
+        t0, wall0, overruns0 = sim.core.t, time.monotonic(), sim.overruns
+        time.sleep(stall)
+    spin_until(executor, lambda: time.monotonic() - wall0 > stall + 0.3)
+    with sim.lock:
+        lag = (time.monotonic() - wall0) - (sim.core.t - t0)
+        overruns = sim.overruns - overruns0
+    if max_catch_up > stall:
+        # The missed periods ran back to back: sim time is with wall time again.
+        assert overruns == 0 and lag < 0.15, (overruns, lag)
+    else:
+        # Too far behind: the missed periods were skipped and counted.
+        assert overruns >= 1 and lag > stall - max_catch_up - 0.02, (overruns, lag)
+
+
 def test_watchdog_holds_the_arm_and_the_next_command_releases_it(executor):
     sim = _start(executor, lockstep=False, command_timeout=0.05)
     d = Driver(executor)

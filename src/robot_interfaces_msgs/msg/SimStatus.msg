@@ -15,7 +15,7 @@ float64 real_time_factor
 uint64 steps
 uint64 rejected_commands
 uint64 ignored_commands         # well-formed commands from an inactive controller
-uint64 overruns                 # real time: periods started over 5 periods late (schedule reset)
+uint64 overruns                 # real time: times it fell over max_catch_up behind (periods skipped)
 uint64 stale_commands           # lockstep: commands answering an older state (dropped)
 # State-to-command latency over the last window, s: /joint_states published -> the command
 # echoing its stamp received by the sim. NaN when no command arrived in the window.

@@ -5,8 +5,9 @@ check and store the latest command; one dedicated thread runs the control period
 period = ``1 / state_rate`` s = ``substeps`` MuJoCo steps = one /joint_states message).
 
 Real-time mode paces the periods with absolute deadlines (``next = start + k period``; rcl
-timers accumulate delay), resynchronising and counting an overrun when it falls more than
-``MAX_LATE_PERIODS`` behind. Lockstep mode (``lockstep:=true``) has no wall-clock pacing:
+timers accumulate delay). After a stall it runs the missed periods back to back, so sim time
+keeps up with wall time; more than ``max_catch_up`` s behind, it resynchronises and counts an
+overrun. Lockstep mode (``lockstep:=true``) has no wall-clock pacing:
 after publishing state k it waits for a command from the active controller whose
 ``header.stamp`` equals state k's stamp, then steps. The topics, services, parameters and
 conventions are documented in ``docs/sim.md``.
@@ -40,8 +41,6 @@ from robot_interfaces_msgs.msg import JointCommand, SimStatus
 from robot_interfaces_msgs.srv import ApplyWrench, ResetSim, SwitchController
 from robot_sim_py.sim_core import SimCore, SimDiverged
 
-#: Real-time mode resynchronises when it is this many periods late (and counts an overrun).
-MAX_LATE_PERIODS = 5
 #: Lockstep: republish the current state when no command has answered it for this long (s).
 LOCKSTEP_REPUBLISH = 0.5
 #: Status period, s (and on every change).
@@ -149,6 +148,7 @@ class SimNode(Node):
         self._lockstep = bool(p['lockstep'])
         self._last_step = time.monotonic()
         self._timeout = float(p['command_timeout'])
+        self._max_lag = float(p['max_catch_up'])
         self._publish_clock = bool(p['publish_clock'])
         self._clock_divider = int(p['clock_divider'])
         self._mode = p['command_mode']
@@ -233,6 +233,10 @@ class SimNode(Node):
                 'wall-clock age of the last valid command that trips the safe hold, s '
                 '(real-time mode only; a stale torque is not re-applied for longer)',
                 0.001, 10.0)),
+            ('max_catch_up', 0.1, _fdesc(
+                'real time: after a stall, run the missed periods back to back while the sim '
+                'is at most this far behind wall time, s; further behind it skips them '
+                '(an overrun)', 0.0, 10.0)),
             ('lockstep', False, _desc(
                 'step only when a command for the current state arrives (deterministic)', B)),
             ('surface', 'none', _desc('rigid contact surface', S, ' | '.join(names.SURFACES))),
@@ -301,6 +305,8 @@ class SimNode(Node):
                 self._rate, self._substeps, self._resync = rate, substeps, True
             if 'command_timeout' in new:
                 self._timeout = float(new['command_timeout'])
+            if 'max_catch_up' in new:
+                self._max_lag = float(new['max_catch_up'])
             if 'publish_clock' in new:
                 self._publish_clock = bool(new['publish_clock'])
             if 'clock_divider' in new:
@@ -588,7 +594,7 @@ class SimNode(Node):
                 if not idle:
                     self._step(self._take_command(now))
                 self._publish_status()
-                period = 1.0 / self._rate
+                period, max_lag = 1.0 / self._rate, max(self._max_lag, 1.0 / self._rate)
             if idle:
                 self._stop.wait(0.01)
                 self._resync = True
@@ -597,7 +603,8 @@ class SimNode(Node):
             delay = start + k * period - time.monotonic()
             if delay > 0.0:
                 self._stop.wait(delay)
-            elif delay < -MAX_LATE_PERIODS * period:
+            elif delay < -max_lag:
+                # Too far behind to catch up: skip the missed periods.
                 self._overruns += 1
                 start, k = time.monotonic(), 0
 
