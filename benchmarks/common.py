@@ -132,6 +132,50 @@ def machine_facts():
     }
 
 
+def cold_calls(gaps=(0.0, 1e-4, 1e-3), reps=300):
+    """Cost of one Pinocchio call right after a pause, against the same call warm.
+
+    ``computeGeneralizedGravity`` on the panda, timed as the first call after sleeping
+    ``gap`` s and after busy-waiting ``gap`` s, and as the call right after that one (warm).
+    A 1 kHz loop sleeps between its periods, so its code runs like the first call.
+
+    Returns
+    -------
+    dict
+        ``{'gaps_ms': [...], 'after_sleep_us': [...], 'after_spin_us': [...],
+        'warm_us': float}``, medians of ``reps`` tries.
+    """
+    import pinocchio as pin
+    from robot_control_py.model import load_robot
+    robot = load_robot('panda')
+    model, data, q = robot.model, robot.model.createData(), robot.home
+
+    def call():
+        pin.computeGeneralizedGravity(model, data, q)
+
+    out = {'gaps_ms': [g * 1e3 for g in gaps], 'after_sleep_us': [], 'after_spin_us': []}
+    warm = []
+    for gap in gaps:
+        for mode in ('sleep', 'spin'):
+            first = []
+            for _ in range(reps):
+                if mode == 'sleep':
+                    time.sleep(gap)
+                else:
+                    end = time.perf_counter() + gap
+                    while time.perf_counter() < end:
+                        pass
+                a = time.perf_counter()
+                call()
+                b = time.perf_counter()
+                call()
+                warm.append(time.perf_counter() - b)
+                first.append(b - a)
+            out[f'after_{mode}_us'].append(float(np.median(first)) * 1e6)
+    out['warm_us'] = float(np.median(warm)) * 1e6
+    return out
+
+
 def _cpu_times():
     with open('/proc/stat') as f:
         fields = [int(x) for x in f.readline().split()[1:]]

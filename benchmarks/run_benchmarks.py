@@ -42,7 +42,7 @@ import traceback
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402  (puts the source tree on sys.path)
-from common import fmt, machine_busy, machine_facts, OtherWork, ros_environment, \
+from common import cold_calls, fmt, machine_busy, machine_facts, OtherWork, ros_environment, \
     stale_installs, wait_until_quiet  # noqa: E402
 
 SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity')
@@ -332,10 +332,13 @@ def bounds_text(results, machine):
             f'{fmt(r["command_delivery_ms"]["median"])} ms, p99 '
             f'{fmt(r["command_delivery_ms"]["p99"])} ms. Bounded by rclpy and the VM: each '
             f'message costs the Python executor tens of microseconds in every process '
-            f'(see the profiles), three Python processes share two cores, and this VM stalls '
-            f'a plain Python sleep loop for 70-125 ms a few times per 5 s '
-            f'(shared/notes/ros-wheel-stack.md); a 1 kHz rclpy timer alone reached only '
-            f'900-943 Hz there. When the machine is short of CPU the controller\'s '
+            f'(see the profiles), three Python processes share two cores, every period '
+            f'starts with cold caches (see "Cold calls" above), and this VM stalls a plain '
+            f'Python sleep loop for 10-125 ms a few times a second '
+            f'(shared/notes/ros-wheel-stack.md). The sim runs the periods a stall missed '
+            f'back to back (up to its max_catch_up, 0.1 s), which keeps the rate; the '
+            f'latency of the states published during and right after a stall is the '
+            f'stall. When the machine is short of CPU the controller\'s '
             f'subscription queue (depth 10) overflows and states go unanswered '
             f'({fmt(r["states_without_command"])} of {fmt(r["states"])} here).'
             + (f' Without the monitor\'s reader (about '
@@ -344,7 +347,9 @@ def bounds_text(results, machine):
                if rt.get('unmonitored') else '')
             + (f' The sim alone (no controller, no reader) ran '
                f'{fmt(rt["sim_alone"]["achieved_rate_hz"])} periods/s using '
-               f'{100 * (rt["sim_alone"]["cpu_share"].get("sim") or 0):.0f} % of a core.'
+               f'{100 * (rt["sim_alone"]["cpu_share"].get("sim") or 0):.0f} % of a core, '
+               f'about {fmt(_cpu_per_period_us(rt["sim_alone"]))} us of CPU per period '
+               f'for one step and three publishes' + _warm_step_text(results) + '.'
                if rt.get('sim_alone') else '')
             + _floor_text([rt['floor']] if rt.get('floor') else [], 'pinged at 1 kHz'))
     ls = results.get('lockstep')
@@ -367,6 +372,19 @@ def bounds_text(results, machine):
                       for r in ls['one_process'] if r['executor'] == 'events')
             + _floor_text(ls.get('floors', []), 'lockstep'))
     return '\n'.join(out)
+
+
+def _warm_step_text(results):
+    rows = results.get('direct', {}).get('rows', [])
+    pid = next((r for r in rows if r['law'].startswith('joint_pid') and r['record']), None)
+    return ('' if pid is None else
+            f' (back to back, in the direct loop, SimCore.step takes {fmt(pid["sim_step_us"])}'
+            f' us)')
+
+
+def _cpu_per_period_us(run):
+    rate, share = run.get('achieved_rate_hz'), run.get('cpu_share', {}).get('sim')
+    return 1e6 * share / rate if rate and share else None
 
 
 def _floor_text(floors, what):
@@ -405,6 +423,21 @@ def _machine_line(section):
                       f'{section.get("load_average_after")} after.']
 
 
+def _cold_text(machine):
+    c = machine.get('cold_calls')
+    if not c:
+        return []
+    i = c['gaps_ms'].index(1.0) if 1.0 in c['gaps_ms'] else -1
+    return ['', f'Cold calls: one `computeGeneralizedGravity` on the panda takes '
+                f'{fmt(c["warm_us"])} us warm, {fmt(c["after_sleep_us"][i])} us right after '
+                f'a {c["gaps_ms"][i]:g} ms sleep and {fmt(c["after_spin_us"][i])} us after '
+                f'{c["gaps_ms"][i]:g} ms of busy-waiting (medians; after sleeps of '
+                + ', '.join(f'{g:g}' for g in c['gaps_ms']) + ' ms: '
+                + ', '.join(fmt(x) for x in c['after_sleep_us']) + ' us). A loop that sleeps '
+                'between 1 kHz periods finds its caches cold at every period, so a period '
+                'costs several times its back-to-back (warm) microbenchmark here.']
+
+
 def write_markdown(path, report):
     m = report['machine']
     res = report['results']
@@ -416,8 +449,8 @@ def write_markdown(path, report):
              f'{m.get("load_average_end")} at the end; Linux {m["kernel"]}; Python '
              f'{m["python"]}, numpy {m["numpy"]}, pinocchio {m["pinocchio"]}, mujoco '
              f'{m["mujoco"]}, rclpy {m["rclpy"]} ({m["rmw"]}). Medians and p99 from one run '
-             f'on a shared VM: read ratios, not absolute numbers.', '',
-             '## Targets', '']
+             f'on a shared VM: read ratios, not absolute numbers.'] + _cold_text(m) + [
+             '', '## Targets', '']
     rows = []
     for t in report['targets']:
         rows.append([t['name'], t['target'], f'{fmt(t["measured"])} {t["unit"]}',
@@ -595,6 +628,7 @@ def main(argv=None):
         return 0
     signal.signal(signal.SIGTERM, _on_sigterm)
     machine = machine_facts()
+    machine['cold_calls'] = cold_calls(reps=100 if args.quick else 300)
     print(f'benchmarks on {machine["cpu_model"]} ({machine["usable_cpus"]} cores, load '
           f'{machine["load_average_start"]}), python {machine["python"]}, '
           f'{"quick" if args.quick else "full"} run', flush=True)
