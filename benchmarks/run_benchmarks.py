@@ -433,9 +433,10 @@ def _cold_text(machine):
                 f'a {c["gaps_ms"][i]:g} ms sleep and {fmt(c["after_spin_us"][i])} us after '
                 f'{c["gaps_ms"][i]:g} ms of busy-waiting (medians; after sleeps of '
                 + ', '.join(f'{g:g}' for g in c['gaps_ms']) + ' ms: '
-                + ', '.join(fmt(x) for x in c['after_sleep_us']) + ' us). A loop that sleeps '
-                'between 1 kHz periods finds its caches cold at every period, so a period '
-                'costs several times its back-to-back (warm) microbenchmark here.']
+                + ', '.join(fmt(x) for x in c['after_sleep_us']) + ' us). Code that last ran '
+                'a millisecond ago finds its caches cold here (busy-waiting does not reliably '
+                'keep them: the host shares the cores), so each period of a 1 kHz loop costs '
+                'several times its back-to-back (warm) microbenchmark.']
 
 
 def write_markdown(path, report):

@@ -176,6 +176,34 @@ def test_real_time_catches_up_after_a_stall_within_max_catch_up(executor, max_ca
         assert overruns >= 1 and lag > stall - max_catch_up - 0.02, (overruns, lag)
 
 
+def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(executor):
+    timeout = 0.05
+    sim = _start(executor, lockstep=False, max_catch_up=1.0, command_timeout=timeout)
+    d = Driver(executor)
+    d.wait_connected(sim)
+    with sim.lock:                          # a stall: the loop cannot step
+        t_stall = time.monotonic()
+        d.spin_until(lambda: time.monotonic() - t_stall > 0.3)    # take what was published
+        last = d.states[-1].header.stamp
+        d.send(np.zeros(7), stamp=last)     # zero torque for the last state, just in time
+        assert d.spin_until(lambda: sim._pending is not None)
+    # The sim runs the 300 missed periods back to back; the command arrived a few ms of wall
+    # time ago, but it answers a state that falls further back in sim time every period.
+    d.spin_until(lambda: time.monotonic() - t_stall > 0.8)
+    last_ns = last.sec * 1_000_000_000 + last.nanosec
+    # Sim time of each later state since the command's state (the writer keeps 10 states,
+    # so a burst reaches the test with gaps).
+    after = [((_stamp_ns(s) - last_ns) * 1e-9, np.abs(np.array(s.effort)).max() < 1e-12)
+             for s in d.states if _stamp_ns(s) > last_ns]
+    zero = [t for t, z in after if z]
+    held = [t for t, z in after if not z and t < 0.3]
+    assert zero and held, after[:5]
+    # Applied for command_timeout of sim time (one period per state), then the safe hold,
+    # while the sim was still catching up (without the sim-time check: for all 0.3 s).
+    assert max(zero) <= timeout + 0.0015 and min(held) >= timeout - 0.0015, (zero, held[:3])
+    assert any('catching up' in s.message for s in d.status), [s.message for s in d.status]
+
+
 def test_watchdog_holds_the_arm_and_the_next_command_releases_it(executor):
     sim = _start(executor, lockstep=False, command_timeout=0.05)
     d = Driver(executor)

@@ -95,10 +95,12 @@ def substeps_for(timestep, state_rate):
 
 
 class _Command:
-    __slots__ = ('data', 'stamp_ns', 'received')
+    # origin_ns: sim time the command belongs to (the state it answers, else its arrival).
+    __slots__ = ('data', 'stamp_ns', 'received', 'origin_ns')
 
-    def __init__(self, data, stamp_ns, received):
+    def __init__(self, data, stamp_ns, received, origin_ns):
         self.data, self.stamp_ns, self.received = data, stamp_ns, received
+        self.origin_ns = origin_ns
 
 
 class SimNode(Node):
@@ -157,6 +159,7 @@ class SimNode(Node):
         self._pending = None          # latest valid command, not yet applied
         self._applied = None          # command being applied (zero-order hold)
         self._cmd_time = -math.inf    # monotonic time the applied command arrived
+        self._cmd_origin = 0          # its sim time (ns), see _Command
         self._stamp_ns = 0            # stamp of the last published state
         self.rejected_commands = 0
         self.ignored_commands = 0
@@ -230,8 +233,9 @@ class SimNode(Node):
                 'what JointCommand.data is: effort (N m) or velocity (rad/s, inner servo)', S,
                 ' | '.join(names.COMMAND_MODES))),
             ('command_timeout', 0.02, _fdesc(
-                'wall-clock age of the last valid command that trips the safe hold, s '
-                '(real-time mode only; a stale torque is not re-applied for longer)',
+                'age of the last valid command that trips the safe hold, s: wall time '
+                'since it arrived, or sim time since the state it answers (real-time mode '
+                'only; a stale torque is not re-applied for longer)',
                 0.001, 10.0)),
             ('max_catch_up', 0.1, _fdesc(
                 'real time: after a stall, run the missed periods back to back while the sim '
@@ -370,7 +374,8 @@ class SimNode(Node):
             if self._lockstep and stamp != self._stamp_ns:
                 self.stale_commands += 1
                 return
-            self._pending = _Command(data, stamp, now)
+            origin = stamp if 0 < stamp <= self._stamp_ns else self._stamp_ns
+            self._pending = _Command(data, stamp, now, origin)
             if not self._lockstep:
                 self._cond.notify_all()
         if self._lockstep:
@@ -418,16 +423,28 @@ class SimNode(Node):
             self._order_cache[joint_names] = order
         return order
 
+    def _take_pending(self):
+        """The pending command becomes the applied one; _cond held."""
+        cmd, self._pending = self._pending, None
+        self._applied, self._cmd_time, self._cmd_origin = cmd.data, cmd.received, cmd.origin_ns
+
     def _take_command(self, now):
         """Command for this period (zero-order hold), or None for the safe hold."""
         with self._cond:
             if self._pending is not None:
-                self._applied, self._cmd_time = self._pending.data, self._pending.received
-                self._pending = None
-            if self._applied is not None and now - self._cmd_time > self._timeout:
+                self._take_pending()
+            if self._applied is None:
+                return None
+            if now - self._cmd_time > self._timeout:
                 self._applied = None
                 self._hold_reason = (f"watchdog: no valid command from '{self._active}' for "
                                      f'more than {self._timeout:g} s')
+            elif (self._stamp_ns - self._cmd_origin) * 1e-9 > self._timeout:
+                # Catching up after a stall: the torque belongs to a state too far back.
+                self._applied = None
+                self._hold_reason = (f"watchdog: the command from '{self._active}' is more "
+                                     f'than {self._timeout:g} s of sim time old (catching up '
+                                     f'after a stall)')
             return self._applied
 
     def _set_mode(self, mode):
@@ -484,8 +501,8 @@ class SimNode(Node):
                 self._resync = True
                 if not self._paused:
                     with self._cond:
-                        # A pause is no stale command stream: restart the watchdog's clock.
-                        self._cmd_time = time.monotonic()
+                        # A pause is no stale command stream: restart the watchdog's clocks.
+                        self._cmd_time, self._cmd_origin = time.monotonic(), self._stamp_ns
                         self._cond.notify_all()
                 self.get_logger().info('paused' if self._paused else 'resumed')
                 self._publish_status(force=True)
@@ -502,9 +519,9 @@ class SimNode(Node):
                 response.success, response.message = False, self.core.message
                 return response
             with self._cond:
-                cmd = self._pending.data if self._pending is not None else self._applied
-                if cmd is not None:
-                    self._applied, self._pending = cmd, None
+                if self._pending is not None:
+                    self._take_pending()
+                cmd = self._applied
             ok = self._step(cmd)
             response.success = ok
             response.message = (f'stepped to t = {self.core.t:.6f} s' if ok
