@@ -36,10 +36,9 @@ def _floors(robot):
     zero = np.zeros(model.nv)
 
     def task(q, dq):
-        # TaskDynamics.update: M, v and a with ddq = 0, joint Jacobians, the EE frame.
-        pin.crba(model, data, q)
+        # TaskDynamics.update: M and the joint Jacobians, v and a with ddq = 0, the EE frame.
+        pin.crba(model, data, q, pin.Convention.WORLD)
         pin.forwardKinematics(model, data, q, dq, zero)
-        pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, ee)
         pin.getFrameJacobian(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
         pin.getFrameClassicalAcceleration(model, data, ee, pin.LOCAL_WORLD_ALIGNED)
@@ -52,8 +51,8 @@ def _floors(robot):
         task(q, dq)
         pin.nonLinearEffects(model, data, q, dq)
 
-    calls = ('crba + forwardKinematics + computeJointJacobians + updateFramePlacement + '
-             'getFrameJacobian + getFrameClassicalAcceleration')
+    calls = ('crba (WORLD) + forwardKinematics + updateFramePlacement + getFrameJacobian + '
+             'getFrameClassicalAcceleration')
     return {
         'none': ('no model calls', None),
         'gravity': ('computeGeneralizedGravity', gravity),

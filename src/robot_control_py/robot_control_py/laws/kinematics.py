@@ -386,11 +386,12 @@ def check_wrench(wrench, required=False):
 class TaskDynamics:
     """Per-cycle cache of the joint- and task-space dynamics of one robot.
 
-    ``update(q, dq)`` runs CRBA (``M``), forward kinematics with ``ddq = 0`` and the joint
-    Jacobians, and reads the end-effector frame quantities. The rest is computed on first
-    use and kept until the next ``update``: ``h`` and ``g`` (RNEA), ``M^-1 J^T`` and
-    ``Lambda`` (one Cholesky factorisation of ``M`` and one of ``J M^-1 J^T``). A law thus
-    evaluates the model once per control period, and only the parts it uses.
+    ``update(q, dq)`` runs CRBA (``M``, and the joint Jacobians with the WORLD convention)
+    and forward kinematics with ``ddq = 0``, and reads the end-effector frame quantities.
+    The rest is computed on first use and kept until the next ``update``: ``h`` and ``g``
+    (RNEA), ``M^-1 J^T`` and ``Lambda`` (one Cholesky factorisation of ``M`` and one of
+    ``J M^-1 J^T``). A law thus evaluates the model once per control period, and only the
+    parts it uses.
 
     The robot obeys (Modern Robotics 8.1 / seed 000, with ``F_tip`` the wrench applied to the
     environment) ``M(q) ddq + h(q, dq) + b dq + J^T F_tip = tau``, and in task space
@@ -456,7 +457,6 @@ class TaskDynamics:
         oMf = data.oMf[self.ee]
         self.p = oMf.translation
         self.R = oMf.rotation
-        self.friction = np.zeros(n)
         self._zero = np.zeros(n)
         self.J6 = np.zeros((6, n))
         self.J = self.J6[:m]
@@ -467,7 +467,7 @@ class TaskDynamics:
         self.lambda_damped = False
 
     def _clear(self):
-        self._h = self._g = None
+        self._h = self._g = self._friction = None
         self._M_llt = self._minv = self._minv_jt = self._lam_inv = None
         self._lam_llt = self._lam = self._jbar = None
 
@@ -491,11 +491,9 @@ class TaskDynamics:
         model, data = self.model, self.data
         self.q = q = np.asarray(q, dtype=float)
         self.dq = dq = np.asarray(dq, dtype=float)
-        pin.crba(model, data, q)                            # M
+        pin.crba(model, data, q, pin.Convention.WORLD)      # M and the joint Jacobians
         pin.forwardKinematics(model, data, q, dq, self._zero)   # v, a (ddq = 0)
-        pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, self.ee)
-        self.friction = self.damping * dq
         J6 = self.J6 = pin.getFrameJacobian(model, data, self.ee, pin.LOCAL_WORLD_ALIGNED)
         acc = pin.getFrameClassicalAcceleration(model, data, self.ee,
                                                 pin.LOCAL_WORLD_ALIGNED).vector
@@ -520,6 +518,14 @@ class TaskDynamics:
             self._need()
             self._h = pin.nonLinearEffects(self.model, self.data, self.q, self.dq)
         return self._h
+
+    @property
+    def friction(self):
+        """Viscous joint friction ``b dq``, shape (n,), N m (computed on first use)."""
+        if self._friction is None:
+            self._need()
+            self._friction = self.damping * self.dq
+        return self._friction
 
     @property
     def g(self):
