@@ -9,6 +9,7 @@ difference is the Python/numpy cost of the law itself.
 """
 
 import gc
+import importlib
 import time
 
 import numpy as np
@@ -62,14 +63,21 @@ def _floors(robot):
     }
 
 
-def _laws(robot):
-    """(name, floor, factory() -> (law, reference, wrench)) for every law."""
-    from robot_control_py.laws.base import JointReference, TaskReference
-    from robot_control_py.laws.independent_joint import IndependentJointLaw, MotorModel
-    from robot_control_py.laws.joint_space import ComputedTorque, Feedforward, JointPID, \
-        PDGravity
-    from robot_control_py.laws.velocity import VelocityLaw
-    from robot_control_py.model import Dynamics
+def _laws(robot, pkg='robot_control_py'):
+    """(name, floor, factory() -> (law, reference, wrench)) for every law.
+
+    ``pkg`` names the package the laws come from (``ab_laws.py`` passes an older copy).
+    """
+    def mod(name):
+        return importlib.import_module(f'{pkg}.{name}')
+
+    base, ij, js = mod('laws.base'), mod('laws.independent_joint'), mod('laws.joint_space')
+    JointReference, TaskReference = base.JointReference, base.TaskReference
+    IndependentJointLaw, MotorModel = ij.IndependentJointLaw, ij.MotorModel
+    ComputedTorque, Feedforward, JointPID, PDGravity = (js.ComputedTorque, js.Feedforward,
+                                                        js.JointPID, js.PDGravity)
+    VelocityLaw = mod('laws.velocity').VelocityLaw
+    Dynamics = mod('model').Dynamics
 
     dyn = Dynamics(robot)
     n = robot.n
@@ -96,13 +104,13 @@ def _laws(robot):
             MotorModel(), j_eff, w, mass=dyn.mass, bias=dyn.nle), jref, None)),
     ]
     try:
-        from robot_control_py.laws.force import ForceControl, HybridMotionForce
-        from robot_control_py.laws.impedance import CartesianImpedance, \
-            CartesianSpringDamper, JointImpedance
-        from robot_control_py.laws.task_space import OperationalSpace, \
-            TaskSpaceInverseDynamics
+        force, imp, ts = mod('laws.force'), mod('laws.impedance'), mod('laws.task_space')
     except ImportError:
         return laws, dyn
+    ForceControl, HybridMotionForce = force.ForceControl, force.HybridMotionForce
+    CartesianImpedance, CartesianSpringDamper, JointImpedance = (
+        imp.CartesianImpedance, imp.CartesianSpringDamper, imp.JointImpedance)
+    OperationalSpace, TaskSpaceInverseDynamics = ts.OperationalSpace, ts.TaskSpaceInverseDynamics
     pose = dyn.ee_pose(home)
     p0, R0 = pose.translation.copy(), pose.rotation.copy()
     tref = TaskReference(p0 + [0.02, -0.01, 0.01], R0, twist=np.full(6, 0.01),
