@@ -103,6 +103,19 @@ def projection_matrix(A, lambda_inv, eps=1e-9):
     return np.eye(m) - A.T @ (inv @ ALi)
 
 
+def constraint_wrench(A, lambda_inv, F, eps=1e-9):
+    """``(I - P) F = A^T (A Lambda^-1 A^T)^-1 A Lambda^-1 F``, shape (m,) (MR eq. 11.60).
+
+    The part of the task wrench ``F`` that acts against the constraints ``A V = 0``, without
+    forming ``P`` (``projection_matrix``, same damping ``eps``).
+    """
+    if A.shape[0] == 0:
+        return np.zeros(lambda_inv.shape[0])
+    ALi = A.dot(lambda_inv)
+    inv, _ = damped_inverse_psd(ALi.dot(A.T), eps)
+    return A.T.dot(inv.dot(ALi.dot(F)))
+
+
 class _ForceServo(TaskLaw):
     """The PI force servo with anti-windup, shared by the two force laws."""
 
@@ -194,15 +207,12 @@ class ForceControl(_ForceServo):
         self.use_posture = bool(posture)
 
     def _compute(self, dt, ref, wrench):
-        d = self.dyn
-        F_d = ref[4][:self.m]
-        F = self.force_command(dt, F_d, wrench[:self.m])
-        tau = d.J.T @ F + (d.g if self.gravity == 'gravity' else d.h)
-        if self.friction:
-            tau = tau + d.friction
+        F = self.force_command(dt, ref[4][:self.m], wrench[:self.m])
+        full = self.gravity == 'full'
         if self.use_posture:
-            tau = tau + self.posture_torque()
-        return tau
+            # J^T F + N^T M a_0 + g (or h): one RNEA call on a redundant arm.
+            return self.operational_torque(wrench=F, coriolis=full)
+        return self.dyn.J.T.dot(F) + self.bias(full)
 
 
 class HybridMotionForce(_ForceServo):
@@ -249,9 +259,16 @@ class HybridMotionForce(_ForceServo):
     Attributes
     ----------
     P : ndarray, shape (m, m)
-        Projection of the last cycle.
+        Projection of the last cycle (formed on access).
     A : ndarray, shape (k, m)
         Constraint matrix of the last cycle.
+
+    Notes
+    -----
+    The servo's ``a`` satisfies ``A a = 0``, so with the exact ``Lambda``
+    ``P Lambda a = Lambda a`` and the cycle is ``TaskLaw.operational_torque(a, (I - P) F_f)``
+    (one RNEA call, ``Lambda`` through its Cholesky factor, ``(I - P) F_f`` by
+    ``constraint_wrench``). Where ``Lambda`` is filtered, ``P Lambda a`` is formed.
     """
 
     def __init__(self, robot, kp=None, kd=None, *, ki=0.0, natural_frequency=10.0,
@@ -277,13 +294,20 @@ class HybridMotionForce(_ForceServo):
             self.constraint = A
             self._S_fixed = A.T @ np.linalg.solve(A @ A.T, A)
         self.A = np.zeros((0, self.m))
-        self.P = np.eye(self.m)
+        self._lambda_inv = None
         self._axes_key = None
         self._S = np.zeros((self.m, self.m))
 
     def _reset_integrators(self):
         super()._reset_integrators()
         self.e_int = np.zeros(self.m)
+
+    @property
+    def P(self):
+        """``P`` of the last cycle, shape (m, m) (identity before the first)."""
+        if self._lambda_inv is None:
+            return np.eye(self.m)
+        return projection_matrix(self.A, self._lambda_inv)
 
     def _compute(self, dt, ref, wrench):
         d = self.dyn
@@ -299,8 +323,7 @@ class HybridMotionForce(_ForceServo):
                 self._axes_key = key
             A, S = self.A, self._S
         self.A = A
-        P = projection_matrix(A, d.lambda_inv)
-        self.P = P
+        self._lambda_inv = d.lambda_inv
         # Motion servo; the error along the constraints is not fed back (P removes it).
         e = d.task_error(p_d, R_d)
         self.error = e
@@ -315,6 +338,13 @@ class HybridMotionForce(_ForceServo):
         a -= S @ a
         # Force servo, in the constrained directions only.
         F_f = self.force_command(dt, F_d[:m], wrench[:m], S)
-        lam = d.Lambda
-        F = P @ (lam @ a) + (F_f - P @ F_f) - lam @ d.jdot_dq
-        return d.J.T @ F + self.bias() + self.posture_torque()
+        # F = P Lambda a + (I - P) F_f - Lambda Jdot dq.
+        F_c = constraint_wrench(A, self._lambda_inv, F_f)
+        if d.lambda_damped:
+            # Lambda is filtered (near a singularity): P Lambda a != Lambda a.
+            lam = d.Lambda
+            P = projection_matrix(A, self._lambda_inv)
+            return self.operational_torque(wrench=P.dot(lam.dot(a)) + F_c
+                                           - lam.dot(d.jdot_dq))
+        # With the exact Lambda, P Lambda a = Lambda a since A a = 0.
+        return self.operational_torque(a, F_c)

@@ -464,7 +464,7 @@ class TaskDynamics:
         self.twist = np.zeros(6)
         self._fresh = False
         self._clear()
-        self.lambda_damped = False
+        self._damped = False
 
     def _clear(self):
         self._h = self._g = self._friction = None
@@ -567,9 +567,16 @@ class TaskDynamics:
     def _factor_lambda(self):
         li = self.lambda_inv
         self._lam_llt = psd_factor(li, self.lambda_eps)
-        self.lambda_damped = self._lam_llt is None
-        if self.lambda_damped:
+        self._damped = self._lam_llt is None
+        if self._damped:
             self._lam = filtered_inverse_psd(li, self.lambda_eps)
+
+    @property
+    def lambda_damped(self):
+        """Whether ``Lambda`` is the filtered inverse this cycle (see ``Lambda``)."""
+        if self._lam_llt is None and self._lam is None:
+            self._factor_lambda()
+        return self._damped
 
     @property
     def Lambda(self):
@@ -605,14 +612,15 @@ class TaskDynamics:
             self._jbar = self.MinvJt.dot(self.Lambda)
         return self._jbar
 
-    def inverse_dynamics(self, ddq, tau_extra=None):
+    def inverse_dynamics(self, ddq, tau_extra=None, velocity=True):
         """``M(q) ddq + h(q, dq) (+ tau_extra)`` by RNEA, shape (n,), N m (a new array).
 
-        Overwrites Pinocchio's velocity and acceleration workspace; the quantities cached by
-        ``update`` (``jdot_dq`` included) are unaffected.
+        ``velocity=False`` evaluates it at rest, ``M(q) ddq + g(q)``. Overwrites Pinocchio's
+        velocity and acceleration workspace; the quantities cached by ``update``
+        (``jdot_dq`` included) are unaffected.
         """
         self._need()
-        tau = pin.rnea(self.model, self.data, self.q, self.dq, ddq)
+        tau = pin.rnea(self.model, self.data, self.q, self.dq if velocity else self._zero, ddq)
         return tau.copy() if tau_extra is None else tau + tau_extra
 
     def null_torque(self, tau0, projection='dynamic'):

@@ -203,7 +203,7 @@ class TaskLaw(ControlLaw):
             return np.zeros(self.n)
         return self.dyn.null_torque(self.dyn.M @ self.posture_acceleration(), self.projection)
 
-    def operational_torque(self, a=None, wrench=None):
+    def operational_torque(self, a=None, wrench=None, coriolis=True):
         """``J^T (Lambda (a - Jdot dq) + wrench) + h + b dq + N^T M a_0``, shape (n,), N m.
 
         The operational-space torque of seed 003 (``tau = J^T F + N^T tau_0`` with
@@ -220,6 +220,8 @@ class TaskLaw(ControlLaw):
             Task acceleration, m/s^2 and rad/s^2 (None: no task inertia term).
         wrench : ndarray, shape (m,), optional
             Task wrench added to ``F``, N and N m.
+        coriolis : bool
+            False: the bias is ``g(q)`` instead of ``h(q, dq)`` (RNEA at rest).
         """
         d = self.dyn
         if self.n > self.m and self.projection == 'dynamic':
@@ -229,16 +231,20 @@ class TaskLaw(ControlLaw):
             if wrench is not None:
                 G += wrench
             return d.inverse_dynamics(a0 + d.MinvJt.dot(G),
-                                      d.friction if self.friction else None)
+                                      d.friction if self.friction else None, coriolis)
         F = np.zeros(self.m) if a is None else d.lambda_solve(a - d.jdot_dq)
         if wrench is not None:
             F = F + wrench
-        return d.J.T.dot(F) + self.posture_torque() + self.bias()
+        return d.J.T.dot(F) + self.posture_torque() + self.bias(coriolis)
 
-    def bias(self):
-        """Model torque ``h(q, dq) + b dq`` (or ``h`` without friction), shape (n,), N m."""
+    def bias(self, coriolis=True):
+        """Model torque ``h(q, dq) + b dq`` (or ``h`` without friction), shape (n,), N m.
+
+        ``coriolis=False``: ``g(q)`` instead of ``h(q, dq)``.
+        """
         d = self.dyn
-        return d.h + d.friction if self.friction else d.h.copy()
+        b = d.h if coriolis else d.g
+        return b + d.friction if self.friction else b.copy()
 
     # -------------------------------------------------------------- cycle
 
