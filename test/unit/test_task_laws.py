@@ -454,6 +454,45 @@ def test_hybrid_integrators_only_act_in_their_own_directions(panda):
     np.testing.assert_allclose(law.f_int, [0, 0, -2.0 * 0.01, 0, 0, 0], atol=1e-15)
 
 
+@pytest.mark.parametrize('lambda_eps', [1e-2, 0.5])
+def test_hybrid_torque_is_mr_11_61_with_the_exact_or_the_filtered_lambda(panda, lambda_eps):
+    """The law's one-RNEA evaluation against MR 11.61 written out:
+    ``J^T (P Lambda a + (I - P) F_f - Lambda Jdot dq) + h + b dq + N^T M a_0``. With
+    lambda_eps = 0.5 (above the smallest eigenvalue of J M^-1 J^T, about 0.09) Lambda is
+    the filtered inverse, for which P Lambda a differs from Lambda a."""
+    dyn = Dynamics(panda)
+    rng = np.random.default_rng(41)
+    axes = np.array([True, True, False, True, True, True])
+    law = HybridMotionForce(panda, kp=100.0, kd=20.0, k_fp=0.5, lambda_eps=lambda_eps)
+    st = _random_state(panda, rng, speed=0.3)
+    F_d = np.array([0.0, 0.0, -12.0, 0.0, 0.0, 0.0])
+    ref = _offset_reference(dyn, st.q, rng, wrench=F_d, motion_axes=axes)
+    F_tip = np.array([0.3, -0.2, -9.0, 0.01, 0.0, 0.02])
+    law.reset(st)
+    tau = law.update(0.0, st, ref, F_tip)
+    td = law.dyn
+    assert td.lambda_damped == (lambda_eps > 0.1)
+    J, M, Li = td.J, td.M, td.J @ np.linalg.solve(td.M, td.J.T)
+    lam = np.linalg.inv(Li) if lambda_eps < 0.1 else damped_inverse_psd(Li, lambda_eps)[0]
+    A = constraint_from_axes(axes)
+    S, eye = A.T @ A, np.eye(6)
+    P = projection_matrix(A, Li)
+    np.testing.assert_allclose(law.P, P, atol=1e-12)
+    V = J @ st.dq
+    pose = dyn.ee_pose(st.q)
+    e = pose_error(ref.position, ref.rotation, pose.translation, pose.rotation)
+    a = (eye - S) @ (ref.accel + law.kd * (ref.twist - V) + law.kp * e)
+    F_f = S @ (F_d + law.k_fp * (F_d - F_tip) - law.k_damp * V)
+    F = P @ lam @ a + (eye - P) @ F_f - lam @ td.jdot_dq
+    a0 = -law.posture_kd * st.dq                 # holding the posture measured at reset
+    Jbar = np.linalg.solve(M, J.T) @ lam
+    posture = M @ a0 - J.T @ (Jbar.T @ (M @ a0))  # N^T M a_0
+    expected = J.T @ F + dyn.nle(st.q, st.dq) + panda.damping * st.dq + posture
+    np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-8)
+    if lambda_eps > 0.1:
+        assert np.abs(P @ lam @ a - lam @ a).max() > 1e-3    # the branch matters here
+
+
 def test_force_control_is_gravity_plus_jacobian_transpose_force(panda):
     """MR 11.5: tau = g + J^T (F_d + K_fp F_e + K_fi int F_e - K_damp V)."""
     dyn = Dynamics(panda)
