@@ -11,6 +11,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 
+from robot_control_py.ros_env import try_shutdown
 from robot_interfaces_msgs.msg import JointCommand
 from sensor_msgs.msg import JointState
 
@@ -46,7 +47,7 @@ def main():
         pass
     finally:
         echo.node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
 
 
 if __name__ == '__main__':

@@ -62,3 +62,30 @@ def test_executable_starts_a_node_and_stops_on_sigint(pkg, exe, node, executor):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.ros
+def test_shutdown_is_quiet_when_sigint_got_there_first(ros_context, monkeypatch):
+    """rclpy's SIGINT handler may shut the context down between try_shutdown's check and
+    its call; rclpy then raises. The node mains' shutdown treats that as a normal exit, and
+    any other failure still raises."""
+    from robot_control_py import ros_env
+    real = rclpy.try_shutdown
+
+    def raced(context=None):
+        real(context=context)                   # the signal handler's shutdown
+        raise RuntimeError('failed to shutdown: rcl_shutdown already called')
+    monkeypatch.setattr(rclpy, 'try_shutdown', raced)
+    ros_env.try_shutdown(context=ros_context)
+    assert not rclpy.ok(context=ros_context)
+
+    def broken(context=None):
+        raise RuntimeError('some other failure')
+    other = rclpy.context.Context()
+    rclpy.init(context=other)
+    monkeypatch.setattr(rclpy, 'try_shutdown', broken)
+    try:
+        with pytest.raises(RuntimeError, match='other failure'):
+            ros_env.try_shutdown(context=other)
+    finally:
+        real(context=other)

@@ -27,3 +27,18 @@ def localhost_only(env=None):
 def apply_localhost_only():
     """Set localhost-only discovery in this process (before rclpy.init)."""
     localhost_only(os.environ)
+
+
+def try_shutdown(context=None):
+    """``rclpy.try_shutdown``, quiet when SIGINT shut the context down at the same moment.
+
+    rclpy's signal handler shuts the default context down from its own thread; when that
+    lands between ``try_shutdown``'s check and its call, rclpy raises RCLError
+    ('rcl_shutdown already called'). That is a normal exit, not an error.
+    """
+    import rclpy
+    try:
+        rclpy.try_shutdown(context=context)
+    except Exception:                               # noqa: B902 - RCLError is private
+        if rclpy.ok(context=context):
+            raise

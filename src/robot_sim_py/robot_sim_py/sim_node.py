@@ -37,6 +37,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from robot_control_py import names
 from robot_control_py.model import robot_names
+from robot_control_py.ros_env import try_shutdown
 from robot_interfaces_msgs.msg import JointCommand, SimStatus
 from robot_interfaces_msgs.srv import ApplyWrench, ResetSim, SwitchController
 from robot_sim_py.sim_core import SimCore, SimDiverged
@@ -801,7 +802,7 @@ def main(args=None):
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
 
 
 if __name__ == '__main__':

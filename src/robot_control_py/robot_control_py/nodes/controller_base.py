@@ -58,6 +58,7 @@ from robot_control_py.laws.base import JointReference, RobotState, TaskReference
 from robot_control_py.metrics import RunningMetrics
 from robot_control_py.model import Dynamics, load_robot, robot_names
 from robot_control_py.nodes.params import ParameterTable
+from robot_control_py.ros_env import try_shutdown
 from robot_interfaces_msgs.msg import ControllerState, JointCommand, SimStatus
 from robot_interfaces_msgs.msg import TaskReference as TaskReferenceMsg
 from robot_interfaces_msgs.srv import SwitchController
@@ -1127,5 +1128,5 @@ def run(node_class, args=None):
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0

@@ -76,7 +76,7 @@ from robot_interfaces_msgs.srv import JointGoal, LoadScenario, PoseGoal
 from robot_control_py import names
 from robot_control_py.laws.base import JointReference, RobotState, TaskReference
 from robot_control_py.model import Dynamics, load_robot, robot_names
-from robot_control_py.ros_env import apply_localhost_only
+from robot_control_py.ros_env import apply_localhost_only, try_shutdown
 from robot_control_py.trajectory.profiles import Hold, MultiSegment
 from robot_control_py.trajectory.scenario import (JOINT_TRAPEZOID_SCALE,
                                                   TASK_TRAPEZOID_DEFAULTS, Planner,
@@ -809,7 +809,7 @@ def main(args=None):
         print(f'[{names.TRAJECTORY}] cannot start: {err}', file=sys.stderr)
         code = 1
     finally:
-        rclpy.try_shutdown()
+        try_shutdown()
     return code
 
 
