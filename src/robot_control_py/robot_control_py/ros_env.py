@@ -34,7 +34,8 @@ def try_shutdown(context=None):
 
     rclpy's signal handler shuts the default context down from its own thread; when that
     lands between ``try_shutdown``'s check and its call, rclpy raises RCLError
-    ('rcl_shutdown already called'). That is a normal exit, not an error.
+    ('rcl_shutdown already called'; ros2/rclpy#1352, fixed upstream by #1353 but still seen
+    in the Jazzy wheels' rclpy 7.1). That is a normal exit, not an error.
     """
     import rclpy
     try:
