@@ -98,8 +98,7 @@ def projection_matrix(A, lambda_inv, eps=1e-9):
     m = lambda_inv.shape[0]
     if A.shape[0] == 0:
         return np.eye(m)
-    ALi = A @ lambda_inv
-    inv, _ = damped_inverse_psd(ALi @ A.T, eps)
+    ALi, inv = _constraint_inertia(A, lambda_inv, eps)
     return np.eye(m) - A.T @ (inv @ ALi)
 
 
@@ -111,9 +110,15 @@ def constraint_wrench(A, lambda_inv, F, eps=1e-9):
     """
     if A.shape[0] == 0:
         return np.zeros(lambda_inv.shape[0])
+    ALi, inv = _constraint_inertia(A, lambda_inv, eps)
+    return A.T.dot(inv.dot(ALi.dot(F)))
+
+
+def _constraint_inertia(A, lambda_inv, eps):
+    """``A Lambda^-1`` and the damped ``(A Lambda^-1 A^T)^-1`` of ``P`` (k >= 1 rows)."""
     ALi = A.dot(lambda_inv)
     inv, _ = damped_inverse_psd(ALi.dot(A.T), eps)
-    return A.T.dot(inv.dot(ALi.dot(F)))
+    return ALi, inv
 
 
 class _ForceServo(TaskLaw):
@@ -339,12 +344,11 @@ class HybridMotionForce(_ForceServo):
         # Force servo, in the constrained directions only.
         F_f = self.force_command(dt, F_d[:m], wrench[:m], S)
         # F = P Lambda a + (I - P) F_f - Lambda Jdot dq.
-        F_c = constraint_wrench(A, self._lambda_inv, F_f)
         if d.lambda_damped:
             # Lambda is filtered (near a singularity): P Lambda a != Lambda a.
             lam = d.Lambda
             P = projection_matrix(A, self._lambda_inv)
-            return self.operational_torque(wrench=P.dot(lam.dot(a)) + F_c
+            return self.operational_torque(wrench=P.dot(lam.dot(a) - F_f) + F_f
                                            - lam.dot(d.jdot_dq))
         # With the exact Lambda, P Lambda a = Lambda a since A a = 0.
-        return self.operational_torque(a, F_c)
+        return self.operational_torque(a, constraint_wrench(A, self._lambda_inv, F_f))
