@@ -13,6 +13,7 @@ first (a speed change should not change the output).
 
 import argparse
 import gc
+import importlib
 import io
 import os
 import re
@@ -86,7 +87,6 @@ def main(argv=None):
 
     tmp = tempfile.TemporaryDirectory(prefix='ab_laws_')
     sys.path.insert(0, export_base(args.base, tmp.name))
-    import importlib
     from robot_control_py.model import load_robot
     load_base = importlib.import_module(f'{BASE_PKG}.model').load_robot
     robot, robot_base = load_robot('panda'), load_base('panda')

@@ -45,6 +45,11 @@ def _cases(sim):
     return cases
 
 
+def target_row(rows):
+    """The row the target is read from: joint PID with recording (None if absent)."""
+    return next((r for r in rows if r['law'].startswith('joint_pid') and r['record']), None)
+
+
 def run(quick=False, log=print):
     """Measure the direct loop; return the section's results (dict)."""
     from robot_sim_py.direct_loop import run as direct_run
@@ -74,7 +79,7 @@ def run(quick=False, log=print):
             log(f'  {name:45s} record={str(record):5s} {row["cycles_per_s"]:8,.0f} cycles/s '
                 f'(overall {total:,.0f}; law {row["law_us"]:.1f} us, sim step '
                 f'{row["sim_step_us"]:.1f} us, loop {row["loop_us"]:.1f} us)')
-    pid = next(r for r in rows if r['law'].startswith('joint_pid') and r['record'])
+    pid = target_row(rows)
     passed = pid['cycles_per_s'] >= PID_TARGET
     out = {'duration_s': chunk, 'rows': rows, 'profiles': {},
            'targets': [{'section': 'direct', 'name': 'direct loop, joint PID on the panda '

@@ -44,6 +44,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402  (puts the source tree on sys.path)
 from common import cold_calls, fmt, machine_busy, machine_facts, OtherWork, ros_environment, \
     stale_installs, wait_until_quiet  # noqa: E402
+from direct import target_row  # noqa: E402
 
 SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity')
 #: Execution order: the pure measurements first, the ROS processes after.
@@ -302,7 +303,7 @@ def bounds_text(results, machine):
               'RNEA), so the cycle is bounded by the number of calls.')
     direct = results.get('direct')
     if direct and any(not t['passed'] for t in direct['targets']):
-        pid = next(r for r in direct['rows'] if r['law'].startswith('joint_pid') and r['record'])
+        pid = target_row(direct['rows'])
         prof = direct['profiles'].get('direct_pid', {})
         out.append(
             f'- **Direct loop, joint PID** ({fmt(pid["cycles_per_s"])} cycles/s, target '
@@ -375,8 +376,7 @@ def bounds_text(results, machine):
 
 
 def _warm_step_text(results):
-    rows = results.get('direct', {}).get('rows', [])
-    pid = next((r for r in rows if r['law'].startswith('joint_pid') and r['record']), None)
+    pid = target_row(results.get('direct', {}).get('rows', []))
     return ('' if pid is None else
             f' (back to back, in the direct loop, SimCore.step takes {fmt(pid["sim_step_us"])}'
             f' us)')
