@@ -14,6 +14,7 @@ import rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -183,14 +184,18 @@ def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(
     d.wait_connected(sim)
     with sim.lock:                          # a stall: the loop cannot step
         t_stall = time.monotonic()
-        d.spin_until(lambda: time.monotonic() - t_stall > 0.3)    # take what was published
-        last = d.states[-1].header.stamp
-        d.send(np.zeros(7), stamp=last)     # zero torque for the last state, just in time
+        d.spin_until(lambda: time.monotonic() - t_stall > 0.3)
+        # The state the sim last published (a loaded machine may not have delivered it yet).
+        last_ns = int(round(sim.core.t * 1e9))
+        last = Time(sec=last_ns // 1_000_000_000, nanosec=last_ns % 1_000_000_000)
+        d.send(np.zeros(7), stamp=last)     # zero torque for that state, just in time
         assert d.spin_until(lambda: sim._pending is not None)
     # The sim runs the 300 missed periods back to back; the command arrived a few ms of wall
     # time ago, but it answers a state that falls further back in sim time every period.
-    d.spin_until(lambda: time.monotonic() - t_stall > 0.8)
-    last_ns = last.sec * 1_000_000_000 + last.nanosec
+    # Not spinning meanwhile leaves the loop thread the interpreter, so the catch-up runs
+    # well ahead of the wall-clock watchdog (the states wait in the reader's queue).
+    time.sleep(0.3)
+    d.spin_until(lambda: time.monotonic() - t_stall > 0.9)
     # Sim time of each later state since the command's state (the writer keeps 10 states,
     # so a burst reaches the test with gaps).
     after = [((_stamp_ns(s) - last_ns) * 1e-9, np.abs(np.array(s.effort)).max() < 1e-12)
