@@ -1,4 +1,7 @@
-"""Shared helpers of the benchmarks: statistics, machine facts, child processes, profiles.
+"""Shared helpers of the benchmarks: statistics, machine facts, ROS environment, profiles.
+
+Child processes are started and stopped by the launcher's supervisor
+(``robot_control_py.launcher.supervisor.Children``).
 
 Nothing here asserts anything about time: the benchmarks measure and report, the tests
 (``test/``) check behaviour.
@@ -11,7 +14,6 @@ import os
 import platform
 import random
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -211,7 +213,7 @@ class OtherWork:
 
     All CPUs' busy time from /proc/stat minus this process's own CPU time and that of its
     children (``os.times``: children count once they were waited for, which ``Children.stop``
-    does), as a fraction of the CPUs x wall time.
+    of the launcher's supervisor does), as a fraction of the CPUs x wall time.
     """
 
     def __init__(self):
@@ -264,25 +266,22 @@ def ros_environment(domain_id=None):
     env : dict
     domain_id : int
     """
-    from robot_control_py.ros_env import localhost_only
-    env = localhost_only(dict(os.environ))
+    from robot_control_py.launcher.commands import child_env
     if domain_id is None:
-        domain_id = int(env.get('ROS_DOMAIN_ID') or random.SystemRandom().randint(101, 200))
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['PYTHONUNBUFFERED'] = '1'
-    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
-    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    if sys.prefix not in prefixes:
-        env['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes + [sys.prefix])
-    return env, domain_id
+        domain_id = int(os.environ.get('ROS_DOMAIN_ID')
+                        or random.SystemRandom().randint(101, 200))
+    return child_env(domain_id), domain_id
 
 
-def installed_executable(package, executable):
-    """``<venv>/lib/<package>/<executable>`` (what ``ros2 run`` starts), or raise."""
-    path = os.path.join(sys.prefix, 'lib', package, executable)
-    if not os.access(path, os.X_OK):
-        raise RuntimeError(f'{path} is not installed: run scripts/setup.sh first')
-    return path
+def installed_executable(node):
+    """The installed executable of ``node`` (``<venv>/lib/<package>/<executable>``, what
+    ``ros2 run`` starts; see ``robot_control_py.registry``), or raise."""
+    from robot_control_py import registry
+    entry = registry.node(node)
+    if not entry.is_installed():
+        raise RuntimeError(f'{entry.installed_path()} is not installed: run scripts/setup.sh '
+                           f'first')
+    return entry.installed_path()
 
 
 def stale_installs(modules):
@@ -309,82 +308,7 @@ def stale_installs(modules):
     return stale
 
 
-# ---------------------------------------------------------------- child processes
-
-def _die_with_parent():
-    """In the child, before exec: get SIGINT if the benchmark dies (Linux prctl)."""
-    try:
-        import ctypes
-        ctypes.CDLL(None).prctl(1, int(signal.SIGINT))     # PR_SET_PDEATHSIG
-    except Exception:                                      # noqa: B902 - best effort
-        pass
-
-
-class Children:
-    """Processes this benchmark started; ``stop`` ends each one by its PID.
-
-    Each child runs in its own session (a Ctrl-C in the terminal reaches only the
-    benchmark, which then stops them in order) with its output in a log file.
-    """
-
-    def __init__(self, log_dir):
-        self.log_dir = log_dir
-        self.procs = []
-
-    def start(self, name, cmd, env):
-        """Start ``cmd``; return the ``subprocess.Popen``."""
-        log = open(os.path.join(self.log_dir, f'{name}.log'), 'wb')
-        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True,
-                                preexec_fn=_die_with_parent)
-        proc.bench_name, proc.bench_log = name, log
-        self.procs.append(proc)
-        return proc
-
-    def check_alive(self):
-        """Raise RuntimeError with the log tail if a child has exited."""
-        for p in self.procs:
-            if p.poll() is not None:
-                raise RuntimeError(f'{p.bench_name} (pid {p.pid}) exited with {p.returncode}:\n'
-                                   + self.tail(p))
-
-    def tail(self, proc, lines=12):
-        try:
-            with open(os.path.join(self.log_dir, f'{proc.bench_name}.log'), 'rb') as f:
-                text = f.read()[-8000:].decode(errors='replace')
-        except OSError:
-            return ''
-        return '\n'.join(text.splitlines()[-lines:])
-
-    def stop(self, timeout=5.0):
-        """SIGINT each child by PID, then SIGKILL what is left after ``timeout``.
-
-        Returns
-        -------
-        dict
-            name -> exit code.
-        """
-        for p in self.procs:
-            if p.poll() is None:
-                try:
-                    os.kill(p.pid, signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + timeout
-        codes = {}
-        for p in self.procs:
-            try:
-                codes[p.bench_name] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                try:
-                    os.kill(p.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                codes[p.bench_name] = p.wait(timeout=5.0)
-            p.bench_log.close()
-        self.procs = []
-        return codes
-
+# ---------------------------------------------------------------- CPU of processes
 
 def cpu_seconds(pid):
     """User + system CPU time of process ``pid`` (all its threads), s; None if gone."""

@@ -260,7 +260,7 @@ def _profile_osc(robot, states):
 
     stages['whole update'] = med(cycle)
     stages['TaskDynamics.update (Pinocchio pass)'] = med(lambda: d.update(s.q, s.dq))
-    from robot_control_py.laws.kinematics import check_task_reference
+    from robot_control_py.laws.checks import check_task_reference
     stages['input checks (shapes, one finiteness reduction, rotation)'] = med(
         lambda: check_task_reference(ref, (s.q, s.dq)))
     checked = check_task_reference(ref)

@@ -11,7 +11,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 
-from robot_control_py.ros_env import try_shutdown
+from robot_control_py.ros_env import apply_localhost_only, try_shutdown
 from robot_interfaces_msgs.msg import JointCommand
 from sensor_msgs.msg import JointState
 
@@ -37,6 +37,7 @@ class Echo:
 
 
 def main():
+    apply_localhost_only()
     rclpy.init(args=sys.argv)
     echo = Echo()
     ex = SingleThreadedExecutor()

@@ -32,8 +32,11 @@ import time
 
 import numpy as np
 
-from common import Children, CpuMeter, finish_py_spy, installed_executable, start_py_spy, \
-    stats
+from common import CpuMeter, finish_py_spy, installed_executable, start_py_spy, stats
+from robot_control_py import names, registry
+from robot_control_py.conversions import set_stamp, stamp_nanoseconds
+from robot_control_py.launcher.supervisor import Children
+from robot_control_py.ros_env import apply_localhost_only
 
 RATE = 1000.0
 PERIOD_NS = 1_000_000
@@ -41,13 +44,6 @@ REALTIME_TARGET_HZ = 990.0
 LATENCY_TARGET_MS = 2.0
 LOCKSTEP_ONE_TARGET = 3000.0
 LOCKSTEP_CROSS_TARGET = 1500.0
-#: Controller executable -> (module, node class) for the one-process runs.
-CONTROLLER_CLASSES = {
-    'joint_pid_controller': ('robot_control_py.nodes.joint_pid_controller',
-                             'JointPidController'),
-    'computed_torque_controller': ('robot_control_py.nodes.computed_torque_controller',
-                                   'ComputedTorqueController'),
-}
 
 
 _LE = struct.Struct('<iI')
@@ -75,12 +71,11 @@ class Monitor:
     decoded, so the monitor costs the machine as little as an rclpy reader can.
     """
 
-    def __init__(self, context, loop_topics=True):
+    def __init__(self, context, loop_topics=True, controller=names.JOINT_PID):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
         from sensor_msgs.msg import JointState
-        from robot_control_py import names
         from robot_interfaces_msgs.msg import JointCommand, SimStatus
 
         self.node = rclpy.create_node('benchmark_monitor', context=context)
@@ -89,8 +84,8 @@ class Monitor:
         if loop_topics:
             self.node.create_subscription(JointState, names.JOINT_STATES, self._on_state, qos,
                                           raw=True)
-            self.node.create_subscription(JointCommand, names.JOINT_COMMANDS, self._on_command,
-                                          qos, raw=True)
+            self.node.create_subscription(JointCommand, names.command_topic(controller),
+                                          self._on_command, qos, raw=True)
         self.node.create_subscription(SimStatus, names.SIM_STATUS, self._on_status, qos)
         # (rclpy's EventsExecutor would cost less, but it fails on raw callbacks with
         # message info: 'SystemError: null argument to internal routine', rclpy 7.1.)
@@ -142,13 +137,13 @@ def _running(monitor, controller):
 
 
 def _sim_cmd(lockstep):
-    return [installed_executable('robot_sim_py', 'sim_node'), '--ros-args',
+    return [installed_executable(names.SIM_NODE), '--ros-args',
             '-p', 'robot:=panda', '-p', 'timestep:=0.001', '-p', f'state_rate:={RATE}',
             '-p', f'lockstep:={"true" if lockstep else "false"}']
 
 
 def _controller_cmd(controller):
-    return [installed_executable('robot_control_py', controller), '--ros-args',
+    return [installed_executable(controller), '--ros-args',
             '-p', 'active:=true', '-p', 'activation_timeout:=60.0']
 
 
@@ -165,7 +160,7 @@ def realtime(context, env, log_dir, controller='joint_pid_controller', duration=
              profile=True, log=print):
     """Section 2 for one controller; return its results (dict)."""
     children = Children(log_dir)
-    monitor = Monitor(context)
+    monitor = Monitor(context, controller=controller)
     try:
         sim = children.start('sim_rt', _sim_cmd(False), env)
         ctl = children.start(f'{controller}_rt', _controller_cmd(controller), env)
@@ -357,8 +352,6 @@ def lockstep_cross(context, env, log_dir, controller='joint_pid_controller', dur
 def lockstep_one_process(duration=5.0, executor_kind='single', profile=False, log=print,
                          controller='joint_pid_controller'):
     """Section 3 in one process: SimNode and the controller node in one executor."""
-    import importlib
-
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
@@ -368,6 +361,7 @@ def lockstep_one_process(duration=5.0, executor_kind='single', profile=False, lo
     for name in ('sim', controller):
         set_logger_level(name, LoggingSeverity.WARN)          # keep the progress output
     ctx = Context()
+    apply_localhost_only()
     rclpy.init(context=ctx)
     nodes = []
     result = {'executor': executor_kind, 'controller': controller}
@@ -381,8 +375,7 @@ def lockstep_one_process(duration=5.0, executor_kind='single', profile=False, lo
         sim = SimNode(context=ctx, parameter_overrides=[
             Parameter('lockstep', value=True), Parameter('state_rate', value=RATE),
             Parameter('timestep', value=0.001)])
-        module, name = CONTROLLER_CLASSES[controller]
-        cls = getattr(importlib.import_module(module), name)
+        cls = registry.node(controller).load()
         ctl = cls(context=ctx, parameter_overrides=[Parameter('active', value=True)])
         nodes = [sim, ctl]
         for n in nodes:
@@ -455,14 +448,14 @@ class Pinger:
 
     def ping(self):
         self.k += 1
-        self.msg.header.stamp.sec, self.msg.header.stamp.nanosec = divmod(self.k, 1_000_000_000)
+        set_stamp(self.msg.header.stamp, self.k)
         with self.lock:
             self.sent[self.k] = time.monotonic()
         self.pub.publish(self.msg)
 
     def _on_pong(self, msg):
         now = time.monotonic()
-        k = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        k = stamp_nanoseconds(msg.header.stamp)
         with self.lock:
             t0 = self.sent.pop(k, None)
         if t0 is not None:
@@ -507,6 +500,7 @@ def pingpong(context, env, log_dir, where='cross', mode='lockstep', duration=5.0
     own = None
     if where == 'one':
         own = Context()
+        apply_localhost_only()
         rclpy.init(context=own)
         context = own
     if executor_kind == 'events':

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmarks and the fidelity report: writes reports/benchmark.json and reports/benchmark.md.
 
-Five measurements (see docs/benchmarks.md for what each means and the latest numbers):
+Seven measurements (see docs/benchmarks.md for what each means and the latest numbers):
 
 1. ``compute``: law compute per control cycle on the panda (median, p99) against the floor
    of the Pinocchio calls each law makes;
@@ -10,7 +10,12 @@ Five measurements (see docs/benchmarks.md for what each means and the latest num
 3. ``lockstep``: lockstep throughput (control cycles per second) in one process and across
    processes;
 4. ``direct``: the same laws and MuJoCo with no ROS in between (robot_sim_py.direct_loop);
-5. ``fidelity``: each controller's standard scenario against the analytic prediction.
+5. ``fidelity``: each controller's standard scenario against the analytic prediction;
+6. ``cross_host``: the 1 kHz loop with sim and controller on two hosts (two network
+   namespaces joined by a veth pair) against the same loop over loopback: the
+   state-to-command round trip the link adds (needs root and ``ip``; skipped otherwise).
+7. ``recording``: recording completeness of a real-time and a lockstep launcher run
+   (recorded / expected per loop topic, largest gap; ``benchmarks/recording.py``).
 
 This is not a test: it measures and reports (medians and ratios from one run; the machine
 is a noisy shared VM). Where a target is missed it profiles (cProfile for the pure parts,
@@ -24,7 +29,7 @@ ROS sections start the installed executables: run ``scripts/setup.sh`` first.
 
 Usage::
 
-    .venv/bin/python benchmarks/run_benchmarks.py            # everything, about 3 minutes
+    .venv/bin/python benchmarks/run_benchmarks.py            # everything, about 5 minutes
     .venv/bin/python benchmarks/run_benchmarks.py --quick    # short runs (smoke test)
     .venv/bin/python benchmarks/run_benchmarks.py --only compute --only fidelity
 """
@@ -45,16 +50,21 @@ import common  # noqa: E402  (puts the source tree on sys.path)
 from common import cold_calls, fmt, machine_busy, machine_facts, OtherWork, ros_environment, \
     stale_installs, wait_until_quiet  # noqa: E402
 from direct import target_row  # noqa: E402
+from robot_control_py.ros_env import apply_localhost_only  # noqa: E402
 
-SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity')
+SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity', 'cross_host',
+            'recording')
 #: Execution order: the pure measurements first, the ROS processes after.
-RUN_ORDER = ('compute', 'direct', 'fidelity', 'realtime', 'lockstep')
+RUN_ORDER = ('compute', 'direct', 'fidelity', 'realtime', 'lockstep', 'cross_host',
+             'recording')
 TITLES = {
     'compute': '1. Compute per control cycle (panda, no ROS)',
     'realtime': '2. Closed loop in real time at 1 kHz (separate processes)',
     'lockstep': '3. Lockstep throughput',
     'direct': '4. Direct loop: laws + MuJoCo, no ROS',
     'fidelity': '5. Fidelity: measured response vs analytic prediction',
+    'cross_host': '6. Two hosts: the loop across a network link vs loopback',
+    'recording': '7. Recording completeness of launcher runs',
 }
 
 
@@ -114,6 +124,7 @@ def run_ros_sections(which, args, log):
     log(f'  ROS_DOMAIN_ID {domain}, localhost-only discovery; node logs in {log_dir}')
     out = {}
     ctx = Context()
+    apply_localhost_only()
     rclpy.init(context=ctx)
     profile = not args.no_profile
     try:
@@ -203,6 +214,15 @@ def run_ros_sections(which, args, log):
     return out
 
 
+def run_cross_host(args, log):
+    """Section 6 (its processes run in network namespaces of its own)."""
+    import cross_host
+    env, domain = ros_environment(args.domain_id)
+    log_dir = tempfile.mkdtemp(prefix='benchmark_logs_')
+    log(f'  node logs in {log_dir}')
+    return cross_host.run(args, env, domain, log_dir, log=log)
+
+
 def run_sections(args, log):
     which = args.only or list(SECTIONS)
     results, errors = {}, {}
@@ -228,6 +248,11 @@ def run_sections(args, log):
             elif name == 'fidelity':
                 import fidelity
                 results[name] = fidelity.run(args.quick, log)
+            elif name == 'cross_host':
+                results[name] = run_cross_host(args, log)
+            elif name == 'recording':
+                import recording
+                results[name] = recording.run(args.quick, log, args.domain_id)
             else:
                 ros = [s for s in ('realtime', 'lockstep') if s in which]
                 results.update(run_ros_sections(ros, args, log))
@@ -602,6 +627,61 @@ def write_markdown(path, report):
                          r['note']])
         lines.append(_table(['controller (law)', 'scenario', 'quantity', 'analytic',
                              'measured', 'deviation (rel.)', 'tolerance', '', 'basis'], rows))
+    x = res.get('cross_host')
+    if x:
+        lines += ['', f'## {TITLES["cross_host"]}', '']
+        if x.get('skipped'):
+            lines.append(f'Skipped: network namespaces cannot be created here '
+                         f'({x["skipped"]}).')
+        else:
+            lines += [f'The sim (1 kHz, 1 ms step) in one network namespace and '
+                      f'{x["controller"]} either in a second namespace joined by a veth pair '
+                      f'(two hosts: every state and command crosses the link) or beside the '
+                      f'sim (loopback), one after the other, both with SUBNET discovery and '
+                      f'UDPv4-only Fast DDS; nothing reads the loop topics. Latency: the '
+                      f'sim\'s own timing, state published -> the command echoing its stamp '
+                      f'received (medians of the one-second /sim/status windows); '
+                      f'{fmt(x["window_s"])} s each.'] + _machine_line(x) + ['']
+            rows = []
+            for r in x['runs']:
+                lat = r.get('sim_latency_ms', {})
+                link = r['link']
+                rows.append([r['where'] + (f' ({r["round"]})' if x.get('rounds', 1) > 1
+                                           else ''), fmt(r['achieved_rate_hz']),
+                             fmt(r['sim_status_achieved_rate']['median']),
+                             fmt(lat.get('p50')), fmt(lat.get('p99')),
+                             fmt(lat.get('p99_worst_window')), fmt(lat.get('max')),
+                             f'{100 * r.get("commands_in_time", 0):.1f} %',
+                             fmt(r.get('overruns')),
+                             f'{fmt(link["out_per_s"])} / {fmt(link["in_per_s"])} '
+                             f'({fmt(link["kbytes_per_s"])} kB/s)',
+                             ', '.join(f'{k} {100 * v:.0f}%' for k, v in
+                                       r.get('cpu_share', {}).items() if v is not None)])
+            lines.append(_table(['setup', 'periods/s', '/sim/status achieved Hz',
+                                 'latency p50 ms', 'p99 ms', 'worst window p99 ms', 'max ms',
+                                 'commands in time', 'overruns',
+                                 'veth datagrams/s out / in', 'CPU'], rows))
+            adds = x.get('link_adds_ms')
+            if adds:
+                lat = x['latency_ms']
+                lines += ['', f'The link adds {fmt(adds["p50"])} ms at p50 and '
+                              f'{fmt(adds["p99"])} ms at p99 to the state-to-command round '
+                              f'trip (veth {fmt(lat["veth"]["p50"])} / '
+                              f'{fmt(lat["veth"]["p99"])} ms minus loopback '
+                              f'{fmt(lat["loopback"]["p50"])} / {fmt(lat["loopback"]["p99"])} '
+                              f'ms, medians over the rounds, same run).']
+            fl = {f['where']: f for f in x.get('floor', [])}
+            if fl:
+                lines += ['', 'Floor, a bare rclpy echo (`benchmarks/echo_node.py`) in the '
+                              'controller\'s place pinged at 1 kHz: ' + '; '.join(
+                                  f'{w} round trip p50 {fmt(f["round_trip_ms"]["median"])} '
+                                  f'ms, p99 {fmt(f["round_trip_ms"]["p99"])} ms, '
+                                  f'{fmt(f["answers_per_s"])} answers/s'
+                                  for w, f in fl.items()) + '.']
+    rec = res.get('recording')
+    if rec:
+        import recording
+        lines += recording.markdown(rec, TITLES['recording'], _machine_line(rec))
     with open(path, 'w') as fh:
         fh.write('\n'.join(lines) + '\n')
 

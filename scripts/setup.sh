@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Create or refresh the project's virtual environment at <repo>/.venv:
-# pinned wheels, the robot_interfaces_msgs build, and the two ament_python packages,
-# all installed into the venv prefix (the layout `ros2 run` expects).
+# pinned wheels, the rosidl interface builds (tf2_msgs, control_msgs, robot_interfaces_msgs)
+# and the two ament_python packages, all installed into the venv prefix (the layout
+# `ros2 run` expects).
 # Idempotent: each step is skipped when its inputs have not changed.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -41,23 +42,39 @@ if ! fresh wheels "$h"; then
     echo "$h" > "$stamps/wheels"
 fi
 
-h="$(hash_of src/robot_interfaces_msgs requirements.txt)"
-if ! fresh msgs "$h" || [ ! -d "$venv/share/robot_interfaces_msgs" ]; then
-    say "building robot_interfaces_msgs into the venv prefix"
-    build="$root/build/robot_interfaces_msgs"
-    log="$root/build/robot_interfaces_msgs.log"
+# rosidl interface packages (C typesupport), built with cmake + ninja into the venv prefix.
+# tf2_msgs and control_msgs are the Jazzy definitions, which are not on PyPI as wheels;
+# they come first so that the project's own interfaces may use them.
+build_interfaces() {
+    local pkg="$1" h build log t0
+    h="$(hash_of "src/$pkg" requirements.txt)"
+    if fresh "$pkg" "$h" && [ -d "$venv/share/$pkg" ]; then
+        return 0
+    fi
+    say "building $pkg into the venv prefix"
+    t0=$SECONDS
+    build="$root/build/$pkg"
+    log="$root/build/$pkg.log"
+    # files of the previous install (an interface taken out would linger in the prefix)
+    if [ -f "$build/install_manifest.txt" ]; then
+        xargs -d '\n' rm -f -- < "$build/install_manifest.txt"
+    fi
     rm -rf "$build"
     mkdir -p "$root/build"
     if ! (export PATH="$venv/bin:$PATH" AMENT_PREFIX_PATH="$venv" CMAKE_PREFIX_PATH="$venv"
-          cmake -S "$root/src/robot_interfaces_msgs" -B "$build" -G Ninja \
+          cmake -S "$root/src/$pkg" -B "$build" -G Ninja \
               -DCMAKE_INSTALL_PREFIX="$venv" -DPython3_EXECUTABLE="$py" -DBUILD_TESTING=OFF \
           && cmake --build "$build" && cmake --install "$build") > "$log" 2>&1; then
         tail -n 40 "$log" >&2
-        echo "[setup] robot_interfaces_msgs failed to build; full log: $log" >&2
+        echo "[setup] $pkg failed to build; full log: $log" >&2
         exit 1
     fi
-    echo "$h" > "$stamps/msgs"
-fi
+    echo "$h" > "$stamps/$pkg"
+    say "built $pkg in $((SECONDS - t0)) s"
+}
+for pkg in tf2_msgs control_msgs robot_interfaces_msgs; do
+    build_interfaces "$pkg"
+done
 
 for pkg in robot_control_py robot_sim_py; do
     h="$(hash_of "src/$pkg")"

@@ -8,6 +8,9 @@ import pytest
 
 from robot_control_py.ros_env import apply_localhost_only
 
+#: The harness users get (docs/testing.md): the sim_rig and sim_rig_factory fixtures.
+pytest_plugins = ['robot_control_py.testing']
+
 # Never let DDS discovery leave the machine (a value the user set is kept).
 apply_localhost_only()
 # A domain of our own so parallel runs don't see each other (the user's is kept).
@@ -15,7 +18,7 @@ if 'ROS_DOMAIN_ID' not in os.environ:
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
 
 VENV = os.path.dirname(os.path.dirname(os.path.abspath(sys.executable)))
-ORDER = {'unit': 0, 'model': 1, 'sim': 2, 'integration': 3, 'lint': 4}
+ORDER = {'unit': 0, 'model': 1, 'sim': 2, 'integration': 3, 'safety': 3, 'lint': 4}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -67,46 +70,3 @@ def spin_until(executor, predicate, timeout=10.0, step=0.01):
 def stamp(msg):
     """Header stamp of ``msg`` in seconds."""
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-
-class LockstepRig:
-    """Base of the integration tests' rigs: nodes in one executor around a lockstep sim.
-
-    Subclasses create ``self.ex`` and the nodes, collect the sim's ``/joint_states`` in
-    ``self.states``, and call ``self.add_nodes(...)``.
-    """
-
-    #: Wall-clock limits of spin_until and run_for, s.
-    SPIN_TIMEOUT = 20.0
-    RUN_TIMEOUT = 60.0
-    #: Sim period, s.
-    DT = 1e-3
-
-    def add_nodes(self, *nodes):
-        self.nodes = list(nodes)
-        for node in self.nodes:
-            self.ex.add_node(node)
-
-    def close(self):
-        for node in self.nodes:
-            self.ex.remove_node(node)
-            node.destroy_node()
-        self.ex.shutdown()
-
-    def spin_until(self, predicate, timeout=None):
-        return spin_until(self.ex, predicate,
-                          self.SPIN_TIMEOUT if timeout is None else timeout)
-
-    def sim_time(self):
-        return stamp(self.states[-1]) if self.states else 0.0
-
-    def run_until(self, t):
-        """Spin until the sim clock (as published) has reached ``t``."""
-        assert self.spin_until(lambda: self.sim_time() >= t - 0.5 * self.DT,
-                               timeout=self.RUN_TIMEOUT), \
-            f'the sim stopped at t = {self.sim_time()} (lockstep waiting for a command?)'
-
-    def run_for(self, seconds):
-        """Spin until the sim clock (as published) has advanced by ``seconds``."""
-        self.spin_until(lambda: self.states)
-        self.run_until(self.sim_time() + seconds)

@@ -10,6 +10,7 @@ find_package(trajectory_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerState.msg"
   "msg/JointCommand.msg"
+  "msg/ReferenceStream.msg"
   "msg/SimStatus.msg"
   "msg/TaskReference.msg"
   "srv/ApplyWrench.srv"

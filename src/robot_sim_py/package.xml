@@ -3,7 +3,7 @@
 <package format="3">
   <name>robot_sim_py</name>
   <version>0.1.0</version>
-  <description>MuJoCo simulated-hardware node: joint states, force-torque sensor, effort and velocity commands, watchdog, lockstep.</description>
+  <description>MuJoCo simulated-hardware node: joint states, force-torque sensor, effort and velocity commands, watchdog, lockstep, robot description and TF, diagnostics.</description>
   <maintainer email="dev@example.com">robot control team</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,9 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>robot_interfaces_msgs</exec_depend>
   <exec_depend>robot_control_py</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

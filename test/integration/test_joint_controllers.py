@@ -3,7 +3,8 @@
 The sim runs in lockstep (it steps only when the active controller answers the current
 /joint_states stamp), so every run is deterministic and the closed loop is exactly the
 sampled loop of test/sim/test_joint_closed_loop.py: the torque computed from state k acts
-over one 1 ms period. A probe node publishes references and records /joint_states,
+over one 1 ms period (one executor holds everything: ``robot_control_py.testing.SimRig``).
+A probe node publishes references and records /joint_states,
 /joint_commands and ~/controller_state. EventsExecutor keeps one lockstep period well under
 a millisecond of executor overhead.
 """
@@ -22,11 +23,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from robot_control_py import design, names
 from robot_control_py.model import Dynamics, load_robot
-from robot_control_py.nodes.computed_torque_controller import ComputedTorqueController
 from robot_control_py.nodes.joint_pid_controller import JointPidController
-from robot_interfaces_msgs.msg import ControllerState, JointCommand
-from robot_sim_py.sim_node import SimNode
-from conftest import LockstepRig, stamp
+from robot_control_py.testing import SimRig
+from conftest import stamp
 
 pytestmark = pytest.mark.ros
 
@@ -35,27 +34,17 @@ HOME = np.array(load_robot('panda').spec.home)
 DYN = Dynamics(load_robot('panda'))
 
 
-class System(LockstepRig):
-    """Sim (lockstep) + both joint controllers + a probe, on one EventsExecutor."""
+class System(SimRig):
+    """Sim (lockstep) + both joint controllers + a probe, on one EventsExecutor (the harness,
+    robot_control_py.testing)."""
 
-    def __init__(self, context, pid_params=(), ct_params=()):
-        self.ex = EventsExecutor(context=context)
-        self.sim = SimNode(context=context,
-                           parameter_overrides=[Parameter('lockstep', value=True)])
-        self.pid = JointPidController(context=context, parameter_overrides=list(pid_params))
-        self.ct = ComputedTorqueController(context=context, parameter_overrides=list(ct_params))
-        self.probe = rclpy.create_node('probe', context=context)
-        self.states, self.commands = [], []
-        self.controller_states = {names.JOINT_PID: [], names.COMPUTED_TORQUE: []}
-        p = self.probe
-        p.create_subscription(JointState, names.JOINT_STATES, self.states.append, 100)
-        p.create_subscription(JointCommand, names.JOINT_COMMANDS, self.commands.append, 100)
-        for name, store in self.controller_states.items():
-            p.create_subscription(ControllerState, f'/{name}/controller_state', store.append,
-                                  100)
-        self.ref_pub = p.create_publisher(JointTrajectory, names.JOINT_REFERENCE, 10)
-        self.bad_state_pub = p.create_publisher(JointState, names.JOINT_STATES, 10)
-        self.add_nodes(self.sim, self.pid, self.ct, p)
+    def __init__(self, pid_params=(), ct_params=()):
+        super().__init__(controllers=[names.JOINT_PID, names.COMPUTED_TORQUE], active=False,
+                         params={names.JOINT_PID: list(pid_params),
+                                 names.COMPUTED_TORQUE: list(ct_params)})
+        self.pid = self.controllers[names.JOINT_PID]
+        self.ct = self.controllers[names.COMPUTED_TORQUE]
+        self.ref_pub = self.probe.create_publisher(JointTrajectory, names.JOINT_REFERENCE, 10)
 
     def activate(self, node, others=()):
         """``ros2 param set /<node> active true`` and wait for the hand-over."""
@@ -66,21 +55,12 @@ class System(LockstepRig):
             'activation did not complete'
 
     def send_reference(self, q, dq=None, ddq=None, joint_names=()):
-        msg = JointTrajectory()
-        msg.joint_names = list(joint_names)
-        pt = JointTrajectoryPoint()
-        pt.positions = [float(v) for v in q]
-        if dq is not None:
-            pt.velocities = [float(v) for v in dq]
-        if ddq is not None:
-            pt.accelerations = [float(v) for v in ddq]
-        msg.points = [pt]
-        self.ref_pub.publish(msg)
+        self.send_joint_reference(q, dq, ddq, joint_names)
 
 
 @pytest.fixture
-def system(ros_context):
-    s = System(ros_context)
+def system():
+    s = System()
     try:
         yield s
     finally:
@@ -114,7 +94,7 @@ def test_computed_torque_step_follows_critically_damped_curve(system):
         system.controller_states[names.COMPUTED_TORQUE][-1].reference, HOME + step))
     system.run_for(0.6)
     first = next(m for m in system.controller_states[names.COMPUTED_TORQUE]
-                 if np.allclose(m.reference, HOME + step))
+                 if m.active and np.allclose(m.reference, HOME + step))
     t, e, msgs = states_after(system, names.COMPUTED_TORQUE, stamp(first))
     np.testing.assert_allclose(e[0], step, atol=1e-9)      # the arm was at rest at home
     np.testing.assert_allclose(np.diff(t), DT, atol=1e-9)   # one update per state, none lost
@@ -157,14 +137,16 @@ def test_pd_gravity_tracks_a_step_and_reports_the_error_going_to_zero(system):
     pid = system.pid
     system.activate(pid)
     system.run_for(0.01)
-    step = np.array([0.0, 0.2, 0.0, -0.2, 0.0, 0.2, 0.0])
+    # (0.15 rad: a larger step drives joint 6 past its URDF speed limit through the
+    # coupling, and the sim's protective stop brakes it)
+    step = np.array([0.0, 0.15, 0.0, -0.15, 0.0, 0.15, 0.0])
     # joint names in another order are mapped by name
     order = list(reversed(DYN.robot.joint_names))
     system.send_reference((HOME + step)[::-1], joint_names=order)
     system.run_for(1.0)
     t, e, msgs = states_after(system, names.JOINT_PID, 0.0)
     moved = np.flatnonzero(np.abs(e).max(axis=1) > 0.1)
-    assert moved.size and np.abs(e[moved[0]]).max() == pytest.approx(0.2, abs=1e-9)
+    assert moved.size and np.abs(e[moved[0]]).max() == pytest.approx(0.15, abs=1e-9)
     assert np.abs(e[-1]).max() < 1e-4
     np.testing.assert_allclose(msgs[-1].reference, HOME + step, atol=1e-12)
     js = system.states[-1]
@@ -192,11 +174,22 @@ def test_bad_references_and_states_are_rejected_and_counted(system):
     system.ref_pub.publish(two_points)
     assert system.spin_until(lambda: pid.rejected['reference'] == 5)
     bad_state = JointState(name=['x'] * n, position=[0.0] * n, velocity=[0.0] * n)
-    system.bad_state_pub.publish(bad_state)
-    assert system.spin_until(lambda: pid.rejected['joint_states'] == 1)
+    # (a second /joint_states publisher, made only for this: a controller refuses to
+    # activate while there is one)
+    bad_state_pub = system.probe.create_publisher(JointState, names.JOINT_STATES, 10)
+    assert system.spin_until(lambda: bad_state_pub.get_subscription_count() >= 2)
+    # The controller keeps the newest state only (depth 1): the sim's next state may replace
+    # the bad one before it is taken. Send it until one is taken.
+    for _ in range(100):
+        bad_state_pub.publish(bad_state)
+        if system.spin_until(lambda: pid.rejected['joint_states'] > 0, timeout=0.1):
+            break
+    bad = pid.rejected['joint_states']
+    assert bad >= 1
+    system.probe.destroy_publisher(bad_state_pub)
     system.run_for(0.05)
     last = system.controller_states[names.JOINT_PID][-1]
-    assert last.rejected_inputs == 6
+    assert last.rejected_inputs == 5 + bad
     # still holding the measured position: no bad reference got through
     assert np.abs(np.array(last.error)).max() < 1e-9
     np.testing.assert_allclose(last.reference, HOME, atol=1e-9)
@@ -252,7 +245,8 @@ def test_switching_between_the_two_controllers_is_bumpless(system):
     pid, ct = system.pid, system.ct
     system.activate(pid, others=[ct])
     system.run_for(0.01)
-    system.send_reference(HOME + np.array([0.3, 0.3, 0.0, 0.3, 0.0, 0.0, 0.0]))
+    # (0.15 rad: 0.3 drives joint 6 past its URDF speed limit through the coupling)
+    system.send_reference(HOME + np.array([0.15, 0.15, 0.0, 0.15, 0.0, 0.0, 0.0]))
     system.run_for(0.1)                 # switch in the middle of the transient
     assert np.abs(np.array(system.states[-1].velocity)).max() > 0.1
     n_cmd = len(system.commands)
@@ -302,7 +296,9 @@ def test_velocity_law_switches_the_sim_to_velocity_commands(system):
     system.run_for(0.01)
     assert system.sim.core.command_mode == names.VELOCITY
     assert system.commands[-1].mode == names.VELOCITY
-    step = np.array([0.1, 0.0, 0.0, 0.1, 0.0, 0.0, 0.1])
+    # (0.05 rad: with 0.1 the PI asks for more than the speed limits and the drive, at its
+    # limit, lets joint 7 overshoot it by 6 %: the protective stop brakes)
+    step = np.array([0.05, 0.0, 0.0, 0.05, 0.0, 0.0, 0.05])
     system.send_reference(HOME + step)
     system.run_for(1.5)
     last = system.controller_states[names.JOINT_PID][-1]
@@ -332,9 +328,9 @@ def test_activation_without_a_sim_is_undone_with_the_reason(ros_context):
         ex.shutdown()
 
 
-def test_control_rate_hold_stale_reference_and_saturation_metric(ros_context):
-    system = System(ros_context, ct_params=[Parameter('control_rate', value=250.0),
-                                            Parameter('reference_timeout', value=0.05)])
+def test_control_rate_hold_stale_reference_and_saturation_metric():
+    system = System(ct_params=[Parameter('control_rate', value=250.0),
+                               Parameter('reference_timeout', value=0.05)])
     try:
         ct = system.ct
         system.activate(ct)
@@ -395,11 +391,12 @@ def test_a_takeover_that_crosses_the_activation_leaves_the_node_inactive(ros_con
     def on_activate(request, response):
         # what the sim does on a switch (announce, forced status), done twice in a row;
         # the latched topic may deliver only the newest sample, /sim/status keeps both
-        for name in (request.controller, 'someone_else'):
+        for k, name in enumerate((request.controller, 'someone_else'), start=1):
             announce.publish(String(data=name))
-            status.publish(SimStatus(active_controller=name))
+            status.publish(SimStatus(active_controller=name, activation=k, sim_id='fake'))
         response.success = True
         response.previous_controller = ''
+        response.activation, response.token = 1, 7
         return response
 
     fake.create_service(SwitchController, names.SRV_ACTIVATE, on_activate)
@@ -412,7 +409,7 @@ def test_a_takeover_that_crosses_the_activation_leaves_the_node_inactive(ros_con
         answered = False
         while time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
-            answered = answered or not node._activation_pending
+            answered = answered or not node.switching.pending
             if answered and not node.get_parameter('active').value:
                 break
         assert answered
@@ -425,8 +422,8 @@ def test_a_takeover_that_crosses_the_activation_leaves_the_node_inactive(ros_con
         ex.shutdown()
 
 
-def test_active_true_at_start_up_takes_control_once_the_sim_is_there(ros_context):
-    system = System(ros_context, pid_params=[Parameter('active', value=True)])
+def test_active_true_at_start_up_takes_control_once_the_sim_is_there():
+    system = System(pid_params=[Parameter('active', value=True)])
     try:
         assert system.spin_until(lambda: system.pid.commanding, timeout=10.0)
         system.run_for(0.01)

@@ -9,17 +9,13 @@ import time
 import pytest
 import rclpy
 
-from robot_control_py import names
+from robot_control_py import names, registry
 from robot_control_py.ros_env import localhost_only
 
 from conftest import VENV
 
-EXECUTABLES = [(pkg, exe, node) for pkg, exes in names.EXECUTABLES.items()
-               for exe, node in exes.items()]
-MODULES = {
-    'sim_node': 'robot_sim_py.sim_node',
-    **{c: f'robot_control_py.nodes.{c}' for c in names.CONTROLLERS + (names.TRAJECTORY,)},
-}
+EXECUTABLES = [(e.package, e.executable, e.name) for e in registry.NODES]
+MODULES = {e.executable: e.module for e in registry.NODES}
 
 
 def _implemented(exe):
@@ -27,7 +23,7 @@ def _implemented(exe):
 
 
 @pytest.mark.parametrize('pkg', [names.SIM_PACKAGE, names.CONTROL_PACKAGE,
-                                 names.INTERFACES_PACKAGE])
+                                 names.INTERFACES_PACKAGE, 'tf2_msgs', 'control_msgs'])
 def test_ament_index_and_package_xml(pkg):
     share = os.path.join(VENV, 'share')
     assert os.path.isfile(os.path.join(share, 'ament_index', 'resource_index', 'packages', pkg))

@@ -57,6 +57,7 @@ class Driver:
         self.policy = None
         self.mode = names.EFFORT
         self.controller = name
+        self.token = 0
         n = self.node
         qos = QoSProfile(depth=1000)
         n.create_subscription(JointState, names.JOINT_STATES, self._on_state, qos)
@@ -75,8 +76,17 @@ class Driver:
             if data is not None:
                 self.send(data, stamp=msg.header.stamp)
 
-    def send(self, data, stamp=None, joint_names=(), mode=None, controller=None):
+    def bind(self, response, topic):
+        """Command like an activated controller: on ``topic``, with the response's token."""
+        self.pub = self.node.create_publisher(JointCommand, topic, QoSProfile(depth=10))
+        self.token = response.token
+        assert self.spin_until(lambda: self.pub.get_subscription_count() > 0)
+
+    def send(self, data, stamp=None, joint_names=(), mode=None, controller=None, token=None,
+             max_age=0.0):
         cmd = JointCommand()
+        cmd.max_age = float(max_age)
+        cmd.token = self.token if token is None else token
         if stamp is not None:
             cmd.header.stamp = stamp
         cmd.controller = self.controller if controller is None else controller
@@ -177,9 +187,11 @@ def test_real_time_catches_up_after_a_stall_within_max_catch_up(executor, max_ca
         assert overruns >= 1 and lag > stall - max_catch_up - 0.02, (overruns, lag)
 
 
-def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(executor):
-    timeout = 0.05
-    sim = _start(executor, lockstep=False, max_catch_up=1.0, command_timeout=timeout)
+def _zero_torque_through_a_catch_up(executor, max_age=0.0, **params):
+    """Stall the real-time loop 0.3 s, send a zero torque for the sim's last state, let it
+    catch up; return (sim time since that state, zero torque applied?) of each later state,
+    and the statuses."""
+    sim = _start(executor, lockstep=False, max_catch_up=1.0, **params)
     d = Driver(executor)
     d.wait_connected(sim)
     with sim.lock:                          # a stall: the loop cannot step
@@ -188,7 +200,7 @@ def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(
         # The state the sim last published (a loaded machine may not have delivered it yet).
         last_ns = int(round(sim.core.t * 1e9))
         last = Time(sec=last_ns // 1_000_000_000, nanosec=last_ns % 1_000_000_000)
-        d.send(np.zeros(7), stamp=last)     # zero torque for that state, just in time
+        d.send(np.zeros(7), stamp=last, max_age=max_age)    # just in time for that state
         assert d.spin_until(lambda: sim._pending is not None)
     # The sim runs the 300 missed periods back to back; the command arrived a few ms of wall
     # time ago, but it answers a state that falls further back in sim time every period.
@@ -200,13 +212,46 @@ def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(
     # so a burst reaches the test with gaps).
     after = [((_stamp_ns(s) - last_ns) * 1e-9, np.abs(np.array(s.effort)).max() < 1e-12)
              for s in d.states if _stamp_ns(s) > last_ns]
+    return after, d.status
+
+
+def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(executor):
+    timeout = 0.05
+    after, status = _zero_torque_through_a_catch_up(executor, command_timeout=timeout)
     zero = [t for t, z in after if z]
     held = [t for t, z in after if not z and t < 0.3]
     assert zero and held, after[:5]
     # Applied for command_timeout of sim time (one period per state), then the safe hold,
     # while the sim was still catching up (without the sim-time check: for all 0.3 s).
     assert max(zero) <= timeout + 0.0015 and min(held) >= timeout - 0.0015, (zero, held[:3])
-    assert any('catching up' in s.message for s in d.status), [s.message for s in d.status]
+    assert any('catching up' in s.message for s in status), [s.message for s in status]
+
+
+def test_a_command_is_not_applied_beyond_its_max_age_of_sim_time(executor):
+    """JointCommand.max_age (the delay the sender's gains tolerate) tightens command_timeout:
+    the held command acts for max_age of sim time past its state, then the safe hold."""
+    max_age = 0.01
+    # command_timeout (also the wall-clock limit) far above max_age: only max_age can act.
+    after, status = _zero_torque_through_a_catch_up(executor, max_age=max_age,
+                                                    command_timeout=1.0)
+    zero = [t for t, z in after if z]
+    held = [t for t, z in after if not z and t < 0.3]
+    assert zero and held, after[:5]
+    assert max(zero) <= max_age + 0.0015 and min(held) >= max_age - 0.0015, (zero, held[:3])
+    assert any('JointCommand.max_age' in s.message for s in status), \
+        [s.message for s in status]
+
+
+def test_a_max_age_that_is_not_a_finite_number_at_least_0_is_rejected(executor):
+    sim = _start(executor)
+    d = Driver(executor)
+    d.wait_connected(sim)
+    stamp = d.states[-1].header.stamp
+    for bad in (math.nan, -0.01, math.inf):
+        d.send(np.zeros(7), stamp=stamp, max_age=bad)
+    st = d.last_status(lambda s: s.rejected_commands == 3)
+    assert 'max_age' in st.message, st.message
+    assert len({_stamp_ns(s) for s in d.states}) == 1          # nothing was applied
 
 
 def test_watchdog_holds_the_arm_and_the_next_command_releases_it(executor):
@@ -276,9 +321,10 @@ def test_effort_commands_by_order_and_by_name_with_saturation(executor):
     assert _stamp_ns(s1) == 1_000_000
     np.testing.assert_array_equal(np.array(s1.effort), tau1)
     np.testing.assert_array_equal(_q(s1), ref.state().q)      # the same physics, to the bit
-    # By name, in reverse order, with joint 2 at three times its limit.
+    # By name, in reverse order, with joint 2 at 1.5 times its limit (beyond
+    # max_command_ratio = 2 times a command is malformed: test_safety_commands).
     tau2 = tau1.copy()
-    tau2[1] = 3.0 * limit[1]
+    tau2[1] = 1.5 * limit[1]
     rev = list(reversed(ref.joint_names))
     d.send(tau2[::-1], stamp=s1.header.stamp, joint_names=rev)
     assert d.spin_until(lambda: _stamp_ns(d.states[-1]) == 2_000_000)
@@ -324,7 +370,7 @@ def test_every_bad_command_is_rejected_counted_and_changes_nothing(executor):
     st = d.last_status(lambda s: s.rejected_commands == k)
     assert 'rejected command' in st.message
     # Well-formed commands from a controller that is not active: ignored, not rejected.
-    d.send(huge, stamp=s0.header.stamp, controller='intruder')
+    d.send(1.5 * sim.core.robot.effort_limit, stamp=s0.header.stamp, controller='intruder')
     assert d.spin_until(lambda: sim.ignored_commands == 1)
     assert sim.rejected_commands == k and sim.core.steps == 0
     d.last_status(lambda s: s.ignored_commands == 1)
@@ -391,9 +437,13 @@ def test_status_reports_the_state_to_command_latency_and_stale_commands(executor
         return sim.core.dyn.gravity(_q(msg))
     d.policy = answer
     first = d.last_status(lambda s: s.commands_in_time > 0.0, timeout=10.0)
-    # The next full window of answered states.
-    st = d.last_status(lambda s: s.commands_in_time > 0.0 and s.steps > first.steps + 100,
-                       timeout=10.0)
+    # The latency figures change once per window: the window after the next one holds only
+    # answered states (first's may hold the unanswered start, and so may statuses sent
+    # between windows).
+    w1 = d.last_status(lambda s: s.steps > first.steps and s.commands_in_time > 0.0
+                       and s.latency_max != first.latency_max, timeout=10.0)
+    st = d.last_status(lambda s: s.steps > w1.steps + 100 and s.commands_in_time > 0.0
+                       and s.latency_max != w1.latency_max, timeout=10.0)
     # The sim times its state's publication to the command echoing that stamp.
     assert delay <= st.latency_p50 <= st.latency_p99 <= st.latency_max < 1.0
     assert st.commands_in_time > 0.95            # lockstep: every answer is to the newest state
@@ -469,7 +519,9 @@ def test_apply_wrench_pushes_the_arm_and_the_sensor_reads_it(executor):
 def test_static_press_wrench_message_balances_joint_torques(executor):
     probe = SimCore('panda')
     z_ee = probe.dyn.ee_pose(probe.robot.home).translation[2]
-    offset = z_ee - probe.robot.spec.contact_radius - 0.01
+    # 1 mm below the tool: from 1 cm the fall would hit the table with over 150 N (the
+    # protective stop's max_contact_force)
+    offset = z_ee - probe.robot.spec.contact_radius - 0.001
     sim = _start(executor, surface='table', surface_offset=offset)
     d = Driver(executor)
     dyn = sim.core.dyn
@@ -511,11 +563,17 @@ def test_switching_the_active_controller_and_the_command_mode(executor):
     d.send(np.zeros(7), stamp=s0.header.stamp, controller='b')
     assert d.spin_until(lambda: sim.ignored_commands == 1)
     r = d.call(SwitchController, names.SRV_ACTIVATE, controller='b')
-    assert r.success and r.previous_controller == 'a'
+    assert r.success and r.previous_controller == 'a' and r.token != 0
     assert d.spin_until(lambda: d.active[-1].data == 'b')
     assert sim.get_parameter('active_controller').value == 'b'
+    # An activated controller commands on its own topic, with the token of its activation.
+    hand = d.pub
+    d.bind(r, names.command_topic('b'))
+    assert d.spin_until(lambda: hand.get_subscription_count() == 0)   # not heard any more
     d.send(np.zeros(7), stamp=s0.header.stamp, controller='a')      # superseded
     assert d.spin_until(lambda: sim.ignored_commands == 2)
+    d.send(np.zeros(7), stamp=s0.header.stamp, controller='b', token=r.token + 1)
+    assert d.spin_until(lambda: sim.ignored_commands == 3)          # not this activation's
     assert sim.core.steps == 0
     d.send(np.zeros(7), stamp=s0.header.stamp, controller='b')
     assert d.spin_until(lambda: sim.core.steps == 1)
@@ -525,7 +583,7 @@ def test_switching_the_active_controller_and_the_command_mode(executor):
     # Switching to velocity mode: effort commands are now rejected, velocity applied.
     r = d.call(SwitchController, names.SRV_ACTIVATE, controller='b', mode=names.VELOCITY)
     assert r.success and sim.get_parameter('command_mode').value == names.VELOCITY
-    d.controller, d.mode = 'b', names.VELOCITY
+    d.controller, d.mode, d.token = 'b', names.VELOCITY, r.token
     s1 = d.states[-1]
     d.send(np.zeros(7), stamp=s1.header.stamp, mode=names.EFFORT)
     assert d.spin_until(lambda: sim.rejected_commands == 1)
@@ -550,9 +608,10 @@ def test_invalid_parameters_are_refused_with_the_reason(executor):
 
     assert 'whole multiple of timestep' in refused('state_rate', 300.0)
     assert 'read-only' in refused('robot', 'ur5').lower()
-    assert '--ros-args -p timestep' in refused('timestep', 0.002)
-    assert '--ros-args -p lockstep' in refused('lockstep', False)
-    assert '--ros-args -p surface' in refused('surface', 'table')
+    # Fixed parameters are read-only in their descriptors, which say how to set them.
+    for name, value in (('timestep', 0.002), ('lockstep', False), ('surface', 'table')):
+        assert 'read-only' in refused(name, value).lower()
+        assert f'--ros-args -p {name}' in sim.describe_parameter(name).additional_constraints
     refused('command_timeout', -1.0)                       # outside its range
     refused('state_rate', 0.0)
     assert 'wrench_bias' in refused('wrench_bias', [1.0, 2.0])

@@ -1,12 +1,13 @@
 """Switching live through all five controllers during a moving trajectory (issue 6).
 
-One process, one EventsExecutor: the sim (lockstep: it steps when the active controller has
-answered the current /joint_states stamp, so the run is deterministic), the trajectory
-generator in sim time (a joint via-point motion; ``publish_task_reference_for_joint_goals``
-true, so the task-space controllers follow the forward kinematics of the same joint
-set-point and take the joint set-point as their null-space posture), the five controllers
-with their default parameters and a probe that records everything. Control is handed over
-with ``node.set_parameters([Parameter('active', value=True)])``, what
+One process, one EventsExecutor (``robot_control_py.testing.SimRig``): the sim (lockstep:
+it steps when the active controller has answered the current /joint_states stamp, so the run
+is deterministic), the trajectory generator in sim time (a joint via-point motion;
+``publish_task_reference_for_joint_goals`` true, so the task-space controllers follow the
+forward kinematics of the same joint set-point and take the joint set-point as their
+null-space posture), the five controllers with their default parameters and a probe that
+records everything. Control is handed over with ``SimRig.activate``:
+``node.set_parameters([Parameter('active', value=True)])``, what
 ``ros2 param set /<controller> active true`` does.
 
 The hybrid controller moves in free space here: the generator's task reference for a joint
@@ -18,26 +19,14 @@ the measured wrench (zero in free space) is there, as the law requires.
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile
-from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from robot_control_py import names
 from robot_control_py.laws.base import RobotState
 from robot_control_py.model import load_robot
-from robot_control_py.nodes.computed_torque_controller import ComputedTorqueController
-from robot_control_py.nodes.hybrid_force_controller import HybridForceController
-from robot_control_py.nodes.impedance_controller import ImpedanceController
-from robot_control_py.nodes.joint_pid_controller import JointPidController
-from robot_control_py.nodes.task_space_controller import TaskSpaceController
-from robot_control_py.nodes.trajectory_generator import TrajectoryGenerator
-from robot_interfaces_msgs.msg import ControllerState, JointCommand, SimStatus
-from robot_sim_py.sim_node import SimNode
-from conftest import LockstepRig, stamp
+from robot_control_py.testing import SimRig
+from conftest import stamp
 
 pytestmark = pytest.mark.ros
 
@@ -45,11 +34,8 @@ DT = 1e-3
 ROBOT = load_robot('panda')
 HOME = ROBOT.home.copy()
 LIMIT = ROBOT.effort_limit
-CLASSES = {names.JOINT_PID: JointPidController,
-           names.COMPUTED_TORQUE: ComputedTorqueController,
-           names.TASK_SPACE: TaskSpaceController,
-           names.HYBRID_FORCE: HybridForceController,
-           names.IMPEDANCE: ImpedanceController}
+#: The five controllers, joint_pid first.
+CLASSES = names.CONTROLLERS
 #: Via points of the motion (time from the goal, offset from home), rad: every joint moves
 #: all the time (peak speeds about 0.5 rad/s).
 VIA = [(0.8, [0.25, 0.15, 0.2, 0.25, 0.2, -0.2, 0.3]),
@@ -67,48 +53,20 @@ PARAMS = {names.IMPEDANCE: [Parameter('feedforward', value=True)]}
 MODEL_BOUND = 3e-3
 
 
-class Rig(LockstepRig):
-    """Sim + generator + the five controllers + a probe on one EventsExecutor."""
+class Rig(SimRig):
+    """Sim + generator + the five controllers + a probe on one EventsExecutor (the harness,
+    robot_control_py.testing); the generator runs its timer on /clock (no sync_to_states)."""
 
-    SPIN_TIMEOUT = 30.0
-    RUN_TIMEOUT = 120.0
-
-    def __init__(self, context):
-        self.ex = EventsExecutor(context=context)
-        self.sim = SimNode(context=context,
-                           parameter_overrides=[Parameter('lockstep', value=True)])
-        self.gen = TrajectoryGenerator(context=context, parameter_overrides=[
-            Parameter('use_sim_time', value=True),
-            Parameter('publish_task_reference_for_joint_goals', value=True)])
-        self.controllers = {name: cls(context=context, parameter_overrides=PARAMS.get(name, []))
-                            for name, cls in CLASSES.items()}
-        self.probe = rclpy.create_node('switching_probe', context=context)
-        p = self.probe
-        self.states, self.commands, self.references, self.status = [], [], [], []
-        self.announced = []
-        self.controller_states = {name: [] for name in CLASSES}
-        p.create_subscription(JointState, names.JOINT_STATES, self.states.append, 100)
-        p.create_subscription(JointCommand, names.JOINT_COMMANDS, self.commands.append, 100)
-        p.create_subscription(JointTrajectory, names.JOINT_REFERENCE, self.references.append,
-                              100)
-        p.create_subscription(SimStatus, names.SIM_STATUS, self.status.append, 100)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        p.create_subscription(String, names.ACTIVE_CONTROLLER,
-                              lambda m: self.announced.append(m.data), latched)
-        for name, store in self.controller_states.items():
-            p.create_subscription(ControllerState, f'/{name}/controller_state', store.append,
-                                  100)
-        self.goal_pub = p.create_publisher(JointTrajectory, names.JOINT_GOAL_TOPIC, 10)
-        self.add_nodes(self.sim, self.gen, *self.controllers.values(), p)
-
-    def activate(self, name):
-        node = self.controllers[name]
-        res = node.set_parameters([Parameter('active', value=True)])[0]
-        assert res.successful, res.reason
-        others = [c for n, c in self.controllers.items() if n != name]
-        assert self.spin_until(lambda: node.commanding and not any(
-            o.commanding or o.get_parameter('active').value for o in others)
-            and self.announced and self.announced[-1] == name), f'switch to {name} failed'
+    def __init__(self):
+        super().__init__(controllers=CLASSES, generator=True, active=False, params={
+            names.TRAJECTORY: [Parameter('use_sim_time', value=True),
+                               Parameter('sync_to_states', value=False),
+                               Parameter('publish_task_reference_for_joint_goals',
+                                         value=True)],
+            **PARAMS})
+        self.gen = self.generator
+        self.references = self.joint_references
+        self.goal_pub = self.probe.create_publisher(JointTrajectory, names.JOINT_GOAL_TOPIC, 10)
 
     def send_goal(self):
         msg = JointTrajectory(joint_names=list(ROBOT.joint_names))
@@ -121,8 +79,8 @@ class Rig(LockstepRig):
 
 
 @pytest.fixture
-def rig(ros_context):
-    r = Rig(ros_context)
+def rig():
+    r = Rig()
     try:
         yield r
     finally:
@@ -174,7 +132,7 @@ def test_switching_through_all_five_controllers_during_a_motion(rig):
     r = rig
     assert r.spin_until(lambda: r.states and r.gen.measured is not None)
     r.activate(names.JOINT_PID)
-    r.run_until(r.sim_time() + 0.05)
+    r.run_until_time(r.sim_time() + 0.05)
     assert r.spin_until(lambda: r.gen.count_subscribers(names.JOINT_GOAL_TOPIC) > 0
                         and r.goal_pub.get_subscription_count() > 0)
     n_ref = len(r.references)
@@ -187,7 +145,7 @@ def test_switching_through_all_five_controllers_during_a_motion(rig):
     switches = []            # (name, previous, first applied command)
     previous = names.JOINT_PID
     for t_rel, name in SWITCHES:
-        r.run_until(t_goal + t_rel)
+        r.run_until_time(t_goal + t_rel)
         n_cmd = len(r.commands)
         r.activate(name)
         switches.append((name, previous, n_cmd))
@@ -196,7 +154,7 @@ def test_switching_through_all_five_controllers_during_a_motion(rig):
         assert r.sim._active == name
         assert r.spin_until(lambda: r.status and r.status[-1].active_controller == name)
         previous = name
-    r.run_until(t_goal + 2.3)
+    r.run_until_time(t_goal + 2.3)
 
     by_stamp = {round(stamp(s) / DT): s for s in r.states}
     ref_t = np.array([stamp(m) for m in r.references])

@@ -1,6 +1,7 @@
 """task_space, hybrid_force and impedance controllers with the real sim node, in one process.
 
-The sim runs in lockstep (it steps only when the active controller has answered the current
+One executor holds everything (``robot_control_py.testing.SimRig``). The sim runs in
+lockstep (it steps only when the active controller has answered the current
 /joint_states stamp), so each run is deterministic and the loop is the sampled loop of the
 law tests in test/sim/: the torque computed from state k acts over one 1 ms period. A probe
 node publishes references and records /joint_states, /ft_sensor/wrench, /joint_commands and
@@ -13,28 +14,20 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, QoSProfile
-from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from robot_control_py import names
-from robot_control_py.design import sampled_second_order_error_response
+from robot_control_py.controller_model import ControllerModel
+from robot_control_py.design import (DELAY_MARGIN_SHARE, pd_delay_margin,
+                                     sampled_second_order_error_response)
 from robot_control_py.model import Dynamics, load_robot
-from robot_control_py.nodes.hybrid_force_controller import HybridForceController
-from robot_control_py.nodes.impedance_controller import ImpedanceController
-from robot_control_py.nodes.task_space_controller import TaskSpaceController
-from robot_interfaces_msgs.msg import ControllerState, JointCommand
+from robot_control_py.testing import SimRig
 from robot_interfaces_msgs.msg import TaskReference as TaskReferenceMsg
-from robot_interfaces_msgs.srv import ApplyWrench
-from robot_sim_py.sim_core import transform_wrench
-from robot_sim_py.sim_node import SimNode
-from conftest import LockstepRig, stamp
+from robot_control_py.spatial import transform_wrench
+from conftest import stamp
 
 pytestmark = pytest.mark.ros
 
@@ -43,8 +36,6 @@ ROBOT = load_robot('panda')
 DYN = Dynamics(ROBOT)
 HOME = ROBOT.home.copy()
 HOME_POSE = DYN.ee_pose(HOME)
-CLASSES = {names.TASK_SPACE: TaskSpaceController, names.HYBRID_FORCE: HybridForceController,
-           names.IMPEDANCE: ImpedanceController}
 #: Chalkboard selection: z is force controlled, everything else motion controlled.
 PRESS_AXES = [True, True, False, True, True, True]
 
@@ -73,35 +64,17 @@ def joint_reference(q, joint_names=()):
     return msg
 
 
-class System(LockstepRig):
-    """Sim (lockstep) + one task controller + a probe, on one EventsExecutor."""
+class System(SimRig):
+    """Sim (lockstep) + one task controller + a probe, on one EventsExecutor (the harness,
+    robot_control_py.testing); ``controller_states`` holds that controller's messages."""
 
-    RUN_TIMEOUT = 120.0
-
-    def __init__(self, context, controller, params=(), sim_params=(), cli_args=None):
-        self.ex = EventsExecutor(context=context)
-        self.sim = SimNode(context=context, parameter_overrides=[
-            Parameter('lockstep', value=True), *sim_params])
-        kwargs = {} if cli_args is None else {'cli_args': cli_args}
-        self.node = CLASSES[controller](context=context, parameter_overrides=list(params),
-                                        **kwargs)
+    def __init__(self, controller, params=(), sim_params=(), cli_args=None):
+        super().__init__(controllers=[controller], active=False,
+                         params={names.SIM_NODE: list(sim_params), controller: list(params)},
+                         cli_args=None if cli_args is None else {controller: cli_args})
+        self.node = self.controllers[controller]
         self.name = controller
-        self.probe = rclpy.create_node('probe', context=context)
-        self.states, self.wrenches, self.commands, self.controller_states = [], [], [], []
-        self.announced = []
-        p = self.probe
-        p.create_subscription(JointState, names.JOINT_STATES, self.states.append, 100)
-        p.create_subscription(WrenchStamped, names.WRENCH, self.wrenches.append, 100)
-        p.create_subscription(JointCommand, names.JOINT_COMMANDS, self.commands.append, 100)
-        p.create_subscription(ControllerState, f'/{controller}/controller_state',
-                              self.controller_states.append, 100)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        p.create_subscription(String, names.ACTIVE_CONTROLLER,
-                              lambda m: self.announced.append(m.data), latched)
-        self.task_pub = p.create_publisher(TaskReferenceMsg, names.TASK_REFERENCE, 10)
-        self.joint_pub = p.create_publisher(JointTrajectory, names.JOINT_REFERENCE, 10)
-        self.push_client = p.create_client(ApplyWrench, names.SRV_APPLY_WRENCH)
-        self.add_nodes(self.sim, self.node, p)
+        self.controller_states = self.controller_states[controller]
 
     def activate(self):
         """``ros2 param set /<controller> active true`` and wait for the hand-over."""
@@ -117,14 +90,13 @@ class System(LockstepRig):
         ``outcome``: 'use' (it becomes the next reference or posture), 'reject' (counted in
         ``rejected_inputs``) or 'ignore' (neither: spin 10 ms of sim time).
         """
-        pub = self.task_pub if isinstance(msg, TaskReferenceMsg) else self.joint_pub
         node, before = self.node, self.node.rejected_inputs
-        pub.publish(msg)
+        super().publish(msg)        # /task_reference or /joint_reference by its type
         if outcome == 'ignore':
             self.run_for(0.01)
             return
-        done = {'use': lambda: (node._new_reference is not None
-                                or node._posture_new is not None),
+        done = {'use': lambda: (node.cycle.pending_reference is not None
+                                or node.cycle.pending_posture is not None),
                 'reject': lambda: node.rejected_inputs > before}[outcome]
         assert self.spin_until(done, timeout=10.0), f'reference not {outcome}d'
         assert node.rejected_inputs == before + (outcome == 'reject')
@@ -137,13 +109,8 @@ class System(LockstepRig):
 
     def push(self, wrench, duration):
         """``ros2 service call /sim/apply_wrench`` with ``wrench`` [f; m] (world, EE point)."""
-        assert self.spin_until(self.push_client.service_is_ready, timeout=10.0)
-        req = ApplyWrench.Request(duration=float(duration))
-        f, m = req.wrench.force, req.wrench.torque
-        f.x, f.y, f.z, m.x, m.y, m.z = (float(v) for v in wrench)
-        future = self.push_client.call_async(req)
-        assert self.spin_until(future.done)
-        assert future.result().success, future.result().message
+        res = super().push(wrench, duration)
+        assert res.success, res.message
 
 
 def wrench_world(ws_msg, q):
@@ -156,11 +123,11 @@ def wrench_world(ws_msg, q):
 
 
 @pytest.fixture
-def make_system(ros_context):
+def make_system():
     made = []
 
     def make(*args, **kwargs):
-        s = System(ros_context, *args, **kwargs)
+        s = System(*args, **kwargs)
         made.append(s)
         return s
     try:
@@ -254,7 +221,7 @@ def test_hybrid_force_presses_on_the_table_with_the_set_force(make_system, law, 
     """The table is 2 mm below the EE; the reference pose is on the table (as the chalkboard
     scenario keeps it), pressing with F_d = -10 N along z. The force servo brings the EE down
     onto the table and the normal force measured by /ft_sensor/wrench (rotated to world axes
-    at the EE point) settles at the set 10 N within 2 % (the last 0.2 s of 1 s); the
+    at the EE point) settles at the set 10 N within 2 % (the last 0.2 s of 1.6 s); the
     frictionless table sees no tangential force and the EE stays on its spot (x, y within
     0.5 mm)."""
     params = [Parameter('law', value=law)]
@@ -265,7 +232,8 @@ def test_hybrid_force_presses_on_the_table_with_the_set_force(make_system, law, 
     s.run_for(0.01)
     assert s.node.wrench_holds == 0
     s.publish(task_reference(ON_TABLE, wrench=[0, 0, -10.0, 0, 0, 0], motion_axes=axes))
-    s.run_for(1.0)
+    # the guarded approach (2 mm at approach_speed 5 mm/s) and the 0.5 s force ramp first
+    s.run_for(1.6)
     t_end = s.sim_time()
     tail = [w for w in s.wrenches if stamp(w) > t_end - 0.2]
     F = np.array([wrench_world(w, np.array(s.state_at(stamp(w)).position)) for w in tail])
@@ -275,6 +243,45 @@ def test_hybrid_force_presses_on_the_table_with_the_set_force(make_system, law, 
     assert np.linalg.norm(p[:2] - ON_TABLE[:2]) < 5e-4
     assert abs(p[2] - ON_TABLE[2]) < 1e-4                  # on the table (rigid contact)
     assert s.node.wrench_holds == 0 and s.node.rejected_inputs == 0
+
+
+@pytest.mark.parametrize('controller, law', [(names.HYBRID_FORCE, 'hybrid'),
+                                             (names.IMPEDANCE, 'cartesian')])
+def test_touchdown_and_lift_off_through_the_nodes_stay_within_1_5x_the_set_force(
+        make_system, controller, law):
+    """Issue 14 through the real nodes: a table 2 mm below the EE with Coulomb friction
+    mu = 0.3; the reference asks for 10 N down (z force controlled, ContactTransitions on by
+    default), then for motion only with the pose back at home. The sim's exact contact force
+    (SimCore.contact, the peak over each step's MuJoCo steps) never exceeds 1.5 x 10 N, the
+    contact once made is never lost until the release, and after the hand-back the EE
+    leaves the table (no push at hand-back); nothing trips the protective stop."""
+    sim_params = table_params() + [Parameter('surface_friction', value=0.3)]
+    s = make_system(controller, params=[Parameter('law', value=law)], sim_params=sim_params)
+    core = s.sim.core
+    peaks, step = [], core.step
+
+    def step_and_record(*args, **kwargs):
+        out = step(*args, **kwargs)
+        peaks.append((core.t, core.contact().peak_normal))
+        return out
+    core.step = step_and_record
+    s.activate()
+    s.publish(task_reference(ON_TABLE, wrench=[0, 0, -10.0, 0, 0, 0], motion_axes=PRESS_AXES))
+    s.run_for(1.6)
+    pressed = np.array(peaks)
+    assert pressed[-1, 1] == pytest.approx(10.0, abs=0.5)
+    touched = np.flatnonzero(pressed[:, 1] > 0.0)[0]
+    assert pressed[:, 1].max() <= 15.0, pressed[:, 1].max()
+    assert pressed[touched:, 1].min() > 0.0                     # never lost once made
+    n_pressed = len(peaks)
+    s.publish(task_reference(HOME_POSE.translation))
+    s.run_for(1.0)
+    released = np.array(peaks[n_pressed:])
+    assert released[:, 1].max() <= 15.0, released[:, 1].max()
+    assert released[-200:, 1].max() == 0.0                      # off the table at the end
+    p = DYN.ee_pose(np.array(s.states[-1].position)).translation
+    assert p[2] > ON_TABLE[2] + 1e-3
+    assert not core.stopped and s.node.rejected_inputs == 0
 
 
 def test_hybrid_without_the_wrench_holds_the_pose_and_resumes_when_it_comes(make_system):
@@ -382,6 +389,34 @@ INVALID = {
         (Parameter('command_mode', value=names.VELOCITY), 'must be one of effort'),
     ],
 }
+
+
+def test_impedance_commands_carry_the_delay_its_stiffness_tolerates(make_system):
+    """Issue 15's drift at rest under load: the sim applied the commands of a stiff impedance
+    late, its 78 rad/s wrist axes lost their phase margin and it oscillated up to the
+    protective stop. Its commands now carry max_age = DELAY_MARGIN_SHARE x the delay margin
+    of its fastest axis (each a mass-spring-damper on its smallest apparent mass); the sim
+    holds the arm beyond it (test_sim_node)."""
+    s = make_system(names.IMPEDANCE)
+    s.activate()
+    s.run_for(0.01)
+    mass = ControllerModel('panda').task_mass_min
+
+    def tolerance(K):
+        K = np.asarray(K, dtype=float)
+        return DELAY_MARGIN_SHARE * pd_delay_margin(K / mass, 2.0 * np.sqrt(K * mass) / mass)
+
+    expected = float(np.min(tolerance([800.0] * 3 + [40.0] * 3)))
+    assert 0.003 < expected < 0.005
+    assert s.commands and all(c.max_age == pytest.approx(expected, rel=1e-9)
+                              for c in s.commands[-5:])
+    softer = [200.0] * 3 + [5.0] * 3
+    res = s.node.set_parameters([Parameter('stiffness', value=softer)])[0]
+    assert res.successful, res.reason
+    n = len(s.commands)
+    s.run_for(0.01)
+    assert s.commands[-1].max_age == pytest.approx(float(np.min(tolerance(softer))), rel=1e-9)
+    assert s.commands[-1].max_age > 2.5 * expected and len(s.commands) > n
 
 
 @pytest.mark.parametrize('controller', sorted(INVALID))

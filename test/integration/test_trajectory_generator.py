@@ -18,23 +18,23 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from robot_interfaces_msgs.msg import TaskReference as TaskReferenceMsg
+from robot_interfaces_msgs.msg import ReferenceStream, TaskReference as TaskReferenceMsg
 from robot_interfaces_msgs.srv import JointGoal, LoadScenario, PoseGoal
 
 from robot_control_py import names
 from robot_control_py.laws.base import JointReference, RobotState, TaskReference
 from robot_control_py.model import Dynamics, load_robot
-from robot_control_py.nodes.trajectory_generator import (TrajectoryGenerator,
-                                                         joint_goal_specs, pose_goal_spec)
+from robot_control_py.nodes.trajectory_generator import TrajectoryGenerator
+from robot_control_py.trajectory.goals import joint_goal_specs, pose_goal_spec
 from robot_control_py.ros_env import localhost_only
-from robot_control_py.trajectory.profiles import so3_exp, so3_log
-from robot_control_py.trajectory.scenario import (Planner, joint_goal, load_scenario,
-                                                  quaternion_matrix)
+from robot_control_py.spatial import quaternion_matrix, so3_exp, so3_log
+from robot_control_py.trajectory.scenario import Planner, joint_goal, load_scenario
 from robot_control_py.trajectory.validation import PANDA_JOINT_LIMITS, TrajectoryError
 
 from conftest import VENV, spin_until
@@ -279,6 +279,52 @@ def test_pose_goal_spec_defaults_and_refusals():
 
 # ---------------------------------------------------------------- streaming and time
 
+def test_the_hold_is_streamed_for_yield_after_then_the_generator_yields_until_a_goal(executor):
+    """Start-up: the hold of the measured state goes out for yield_after s of node time, then
+    nothing (a set-point published by others is not overridden); a goal resumes the stream at
+    once and its last set-point is held for yield_after s again. Each start and stop is on
+    /trajectory_generator/stream (latched) with the stamps of the first and last set-points."""
+    rig = Rig(executor, yield_after=0.045)
+    streams = []
+    rig.node.create_subscription(
+        ReferenceStream, names.TRAJECTORY_STREAM, streams.append,
+        QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    rig.send_state(HOME)
+    rig.step(1)
+    t_hold = rig.t                       # the hold starts at the first tick with a state
+    rig.step(4)                          # + 10 ... 40 ms: within 1 ms + 45 ms of the hold
+    rig.step(3, expect=False)            # + 50 ... 70 ms: idle
+    stamps = [_sec(m.header.stamp) for m in rig.joint]
+    np.testing.assert_allclose(stamps, t_hold + 0.01 * np.arange(5), atol=1e-9)
+    assert [_sec(m.header.stamp) for m in rig.task] == stamps
+    assert spin_until(executor, lambda: len(streams) == 2)
+    on, off = streams
+    assert on.streaming and on.first == pytest.approx(t_hold, abs=1e-9) and on.last == 0.0
+    assert not off.streaming and off.first == on.first
+    assert off.last == pytest.approx(t_hold + 0.04, abs=1e-9)
+    assert off.period == pytest.approx(1.0 / RATE) and not off.synchronized
+    assert rig.gen.progress(rig.t) == 1.0
+    # A goal: the next tick streams again, to its end plus yield_after.
+    target = HOME + 0.01
+    assert rig.joint_goal(_trajectory([(0.1, target)])).accepted
+    t_goal = rig.t
+    n = len(rig.joint)
+    rig.step(14)                         # + 10 ... 140 ms: 100 ms of goal, 45 ms of hold
+    rig.step(2, expect=False)
+    after = [_sec(m.header.stamp) for m in rig.joint[n:]]
+    np.testing.assert_allclose(after, t_goal + 0.01 * np.arange(1, 15), atol=1e-9)
+    np.testing.assert_allclose(rig.joint[-1].points[0].positions, target, atol=1e-12)
+    assert spin_until(executor, lambda: len(streams) == 4)
+    assert streams[2].streaming and streams[2].first == pytest.approx(after[0], abs=1e-9)
+    assert not streams[3].streaming and streams[3].last == pytest.approx(after[-1], abs=1e-9)
+
+
+def test_yield_after_minus_one_streams_the_hold_until_the_next_goal(executor):
+    rig = Rig(executor, state=HOME, yield_after=-1.0)
+    rig.step(60)                         # 0.6 s: every tick has its set-point
+    assert len(rig.joint) >= 60
+
+
 def test_publishes_nothing_before_the_first_state_then_holds_it(executor):
     rig = Rig(executor)
     rig.step(5, expect=False)
@@ -375,12 +421,15 @@ def _send_stamped(rig, ns, q, expect_setpoint):
 
 def test_sync_to_states_publishes_one_set_point_per_state_at_its_stamp(executor):
     # No /clock at all (the node clock stays at 0): the states' stamps are the time.
-    rig = Rig(executor, drive_clock=False, sync_to_states=True, rate=2000.0)
+    # (yield_after -1: the hold of t = 0 is still streamed at 100 s)
+    rig = Rig(executor, drive_clock=False, sync_to_states=True, rate=2000.0, yield_after=-1.0)
     res = rig.joint_goal(_trajectory([(1.0, HOME)]))
     assert not res.accepted and 'no stamped /joint_states' in res.message, res.message
-    rig.send_state(HOME + 1e-3)                 # unstamped: taken, but publishes nothing
-    rig.flush()
-    assert rig.joint == [] and rig.task == []
+    # Stamped 0: the sim's first state (t = 0), before anything stepped: the hold starts.
+    _send_stamped(rig, 0, HOME, True)
+    assert [_ns(m.header.stamp) for m in rig.joint] == [0] and len(rig.task) == 1
+    np.testing.assert_array_equal(rig.joint[0].points[0].positions, HOME)
+    del rig.joint[:], rig.task[:]
     _send_stamped(rig, START_NS, HOME, True)
     t0 = START_NS * 1e-9
     target = HOME + [0.3, -0.2, 0.1, 0.2, 0.0, 0.1, 0.3]
@@ -406,10 +455,13 @@ def test_sync_to_states_publishes_one_set_point_per_state_at_its_stamp(executor)
     np.testing.assert_allclose(samples[-1][1], target, atol=1e-12)     # past the end: holds
     for (t, q, dq, ddq), m in zip(samples, rig.task[1:]):
         np.testing.assert_allclose(_pose(m)[0], DYN.ee_pose(q).translation, atol=1e-12)
-    # A duplicate stamp publishes nothing; a stamp that goes back (sim reset) drops the goal.
+    # A duplicate stamp (the sim says its state again) publishes the same set-points again
+    # (a controller that subscribed late may wait for them); a stamp that goes back (sim
+    # reset) drops the goal.
     count = len(rig.joint)
-    _send_stamped(rig, stamps[-1], HOME - 1e-3, False)
-    assert len(rig.joint) == count
+    _send_stamped(rig, stamps[-1], HOME - 1e-3, True)
+    assert len(rig.joint) == count + 1 and rig.joint[-1] == rig.joint[-2]
+    assert rig.task[-1] == rig.task[-2]
     _send_stamped(rig, START_NS, HOME - 2e-3, True)
     np.testing.assert_array_equal(rig.joint[-1].points[0].positions, HOME - 2e-3)
     assert rig.gen.progress(t0) == 1.0

@@ -91,7 +91,7 @@ def test_recorded_arrays_have_the_documented_shapes_and_timing(panda):
 
 
 def test_recorded_tau_is_the_saturated_command(panda):
-    sim, _ = panda
+    sim = SimCore('panda', timestep=DT, safety=False)     # the plant alone (no brake)
     home = sim.robot.home
     limit = sim.robot.effort_limit
     law = JointPID(5000.0, 0.0, 50.0)                         # kp e0 = 500 N m > 87 N m
@@ -140,6 +140,24 @@ def test_on_step_pushes_and_ends_the_run_and_the_wrench_is_recorded(panda):
     # (the push acts at the EE point of the step before: a moment of |f| x ~10 um)
     np.testing.assert_allclose(res.wrench[12:, 3:], 0.0, atol=1e-3)
     sim.apply_wrench(np.zeros(6), 0.0)
+
+
+def test_a_push_applied_before_a_run_from_q0_goes_on_for_its_duration(panda):
+    """run(q0=...) resets the sim's clock to 0; a push applied before keeps acting for the
+    rest of its duration (it used to be dropped silently)."""
+    sim, dyn = panda
+    home = sim.robot.home
+    push = np.array([0.0, 0.0, -15.0, 0.0, 0.0, 0.0])
+    sim.reset(home, time=5.0)
+    sim.apply_wrench(push, 0.02)                        # until t = 5.02
+    sim.step(np.zeros(7))                               # 1 ms of it used
+    res = run(sim, PDGravity(dyn, 300.0, 30.0), JointReference.hold(home), 0.03, q0=home,
+              wrench=True)
+    assert sim.pushing is False
+    # the sensor reads F_tip = -F_ext for the 19 ms left, then nothing
+    np.testing.assert_allclose(res.wrench[1:19, :3], np.broadcast_to(-push[:3], (18, 3)),
+                               atol=1e-9)
+    np.testing.assert_allclose(res.wrench[21:], 0.0, atol=1e-9)
 
 
 def test_wrench_is_measured_for_the_laws_that_use_it(panda):
@@ -262,7 +280,7 @@ def test_same_trajectory_as_sim_node_and_controller_in_lockstep(executor):
     assert spin_until(executor, lambda: ref_pub.get_subscription_count() > 0)
     ref_pub.publish(msg)
     # the reference must be there before the first state (private, but it makes it exact)
-    assert spin_until(executor, lambda: ctrl._new_reference is not None)
+    assert spin_until(executor, lambda: ctrl.cycle.pending_reference is not None)
     sim.start()
     steps = 150
     assert spin_until(executor, lambda: len(states) > steps, timeout=30.0), len(states)

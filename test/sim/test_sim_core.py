@@ -6,12 +6,19 @@ import numpy as np
 import pytest
 
 from robot_control_py import names
-from robot_sim_py.sim_core import SimCore, SimDiverged, transform_wrench
+from robot_control_py.spatial import transform_wrench
+from robot_sim_py.sim_core import SimCore, SimDiverged
+
+
+def bare(*args, **kwargs):
+    """The plant alone: these tests drive it where the protective stop would brake
+    (free fall, saturation, a hard press); test/safety tests the stop."""
+    return SimCore(*args, safety=False, **kwargs)
 
 
 @pytest.fixture(scope='module')
 def panda():
-    return SimCore('panda')
+    return bare('panda')
 
 
 def _random_state(sim, rng):
@@ -22,7 +29,7 @@ def _random_state(sim, rng):
 
 @pytest.mark.parametrize('robot', ['panda', 'ur5', 'double_pendulum'])
 def test_zero_torque_first_step_matches_pinocchio_forward_dynamics(robot):
-    sim = SimCore(robot)
+    sim = bare(robot)
     dyn, dt = sim.dyn, sim.period
     B = np.diag(sim.robot.damping)
     rng = np.random.default_rng(11)
@@ -96,12 +103,12 @@ def test_bad_commands_are_refused_and_change_nothing(panda):
 
 def test_static_press_on_the_table_balances_the_joint_torques():
     """Static contact (seed 002, 11.5): tau - g(q) = J^T(q) F_tip, F_tip at the EE."""
-    probe = SimCore('panda')
+    probe = bare('panda')
     dyn = probe.dyn
     z_ee = dyn.ee_pose(probe.robot.home).translation[2]
     # Table 2 cm below the EE sphere's bottom: the arm must come down onto it.
     offset = z_ee - probe.robot.spec.contact_radius - 0.02
-    sim = SimCore('panda', surface='table', surface_offset=offset)
+    sim = bare('panda', surface='table', surface_offset=offset)
     push = np.array([0.0, 0.0, -20.0, 0.0, 0.0, 0.0])   # desired F_tip, world, at the EE
     for _ in range(3000):
         s = sim.state()
@@ -134,7 +141,7 @@ def test_free_motion_reads_zero_wrench(panda):
 
 
 def test_safe_hold_keeps_the_end_effector_within_1_mm_for_2_s():
-    sim = SimCore('panda')
+    sim = bare('panda')
     dq0 = np.full(7, 0.005)             # a slow drift at the moment the watchdog trips
     sim.reset(dq=dq0)
     start = sim.ee_position()
@@ -156,7 +163,7 @@ def test_safe_hold_keeps_the_end_effector_within_1_mm_for_2_s():
 
 
 def test_velocity_mode_tracks_a_constant_joint_velocity():
-    sim = SimCore('panda', command_mode='velocity', velocity_bandwidth=20.0)
+    sim = bare('panda', command_mode='velocity', velocity_bandwidth=20.0)
     dyn, dt = sim.dyn, sim.period
     q0 = sim.robot.home
     cmd = np.array([0.2, -0.1, 0.1, 0.2, -0.3, 0.2, 0.4])
@@ -187,7 +194,7 @@ def test_velocity_mode_tracks_a_constant_joint_velocity():
 
 
 def test_push_with_apply_wrench_is_read_by_the_sensor_and_ends_after_duration():
-    sim = SimCore('panda')
+    sim = bare('panda')
     push = np.array([0.0, 5.0, 0.0, 0.0, 0.0, 0.3])
     sim.apply_wrench(push, duration=0.05)
     start = sim.ee_position()
@@ -207,9 +214,9 @@ def test_sensor_bias_noise_and_low_pass_filter():
     """Noise std, bias and the first-order filter's noise gain sqrt(a / (2 - a))."""
     bias = [1.0, -2.0, 0.5, 0.01, 0.02, -0.03]
     n = 4000
-    raw = SimCore('double_pendulum', wrench_noise_std=0.5, wrench_bias=bias, seed=3)
-    fil = SimCore('double_pendulum', wrench_noise_std=0.5, wrench_bias=bias, seed=3,
-                  wrench_filter_cutoff=20.0)
+    raw = bare('double_pendulum', wrench_noise_std=0.5, wrench_bias=bias, seed=3)
+    fil = bare('double_pendulum', wrench_noise_std=0.5, wrench_bias=bias, seed=3,
+               wrench_filter_cutoff=20.0)
     a, b = [], []
     for _ in range(n):
         raw.step(None)
@@ -229,7 +236,7 @@ def test_sensor_bias_noise_and_low_pass_filter():
 
 
 def test_divergence_stops_the_sim_and_reset_recovers():
-    sim = SimCore('panda')
+    sim = bare('panda')
     for _ in range(5):
         sim.step(np.zeros(7))
     good = sim.state()

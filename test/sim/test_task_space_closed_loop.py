@@ -150,7 +150,8 @@ LAWS = {
 def _reach_case(name):
     q_sing, q_start, shoulder = (np.array(v, dtype=float) if i < 2 else v
                                  for i, v in enumerate(REACH[name]))
-    sim = SimCore(name, timestep=DT, initial_positions=q_start)
+    # The plant alone: the protective stop would brake the arm before the singularity.
+    sim = SimCore(name, timestep=DT, initial_positions=q_start, safety=False)
     dyn = sim.dyn
     pose = dyn.ee_pose(q_sing)
     data = sim.robot.model.createData()

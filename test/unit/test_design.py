@@ -288,3 +288,48 @@ def test_sampled_response_approaches_the_closed_form_as_o_w_dt(zeta):
         gaps.append(np.abs(e - exact).max())
     assert gaps[0] < w * 1e-3                    # O(w dt)
     assert gaps[1] < 0.2 * gaps[0]               # first order in dt
+
+
+def _delayed_pd_peak(kp, kd, tau, t_end, dt=2e-5):
+    """|e| over the last quarter of e'' = -(kp e(t - tau) + kd e'(t - tau)), e(0) = 1 (semi-
+    implicit Euler with a delay line of tau / dt steps)."""
+    lag = int(round(tau / dt))
+    e_hist = np.ones(lag + 1)
+    v_hist = np.zeros(lag + 1)
+    e, v, k, peak = 1.0, 0.0, 0, 0.0
+    steps = int(t_end / dt)
+    for i in range(steps):
+        j = k % (lag + 1)                        # the oldest sample: lag steps ago
+        a = -(kp * e_hist[j] + kd * v_hist[j])
+        e_hist[j], v_hist[j] = e, v
+        k += 1
+        v += dt * a
+        e += dt * v
+        if i > 0.75 * steps:
+            peak = max(peak, abs(e))
+    return peak
+
+
+@pytest.mark.parametrize('w, zeta', [(30.0, 1.0), (75.0, 1.0), (40.0, 0.5), (20.0, 2.0)])
+def test_pd_delay_margin_separates_decay_from_growth(w, zeta):
+    """A PD loop through a pure delay decays below tau_max and grows above it."""
+    kp, kd = w * w, 2.0 * zeta * w
+    tau = design.pd_delay_margin(kp, kd)
+    t_end = 60.0 / w
+    assert _delayed_pd_peak(kp, kd, 0.85 * tau, t_end) < 0.5
+    assert _delayed_pd_peak(kp, kd, 1.15 * tau, t_end) > 1.0
+
+
+def test_pd_delay_margin_closed_forms():
+    # Critical damping: 0.6474 / w; a pure damper: pi / 2 / kd; no damping: none at all.
+    w = np.array([10.0, 20.0, 77.5])
+    wc = w * math.sqrt(2.0 + math.sqrt(5.0))
+    np.testing.assert_allclose(design.pd_delay_margin(w * w, 2.0 * w),
+                               np.arctan(2.0 * wc / w) / wc, rtol=1e-12)
+    np.testing.assert_allclose(design.pd_delay_margin(w * w, 2.0 * w) * w, 0.6474, atol=1e-4)
+    assert design.pd_delay_margin(0.0, 50.0) == pytest.approx(math.pi / 2 / 50.0)
+    assert design.pd_delay_margin(400.0, 0.0) == 0.0
+    with pytest.raises(ValueError):
+        design.pd_delay_margin(0.0, 0.0)
+    with pytest.raises(ValueError):
+        design.pd_delay_margin(-1.0, 2.0)

@@ -149,3 +149,76 @@ def test_joint_reference_uses_the_first_point():
     d = log.data()
     assert d.ref_t.tolist() == [0.25] and d.ref_q.tolist() == [[0.5, 0.6]]
     assert d.ref_dq.tolist() == [[0.0, 0.0]]
+
+
+def test_raw_messages_are_kept_as_bytes_and_decoded_after_the_run():
+    """add_raw: the live values at once (sim time from the stamp bytes, the status), the
+    rest decoded by data() as the handlers would, with the sim time of their arrival."""
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import serialize_message
+    from robot_interfaces_msgs.msg import ControllerState, SimStatus
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    def js(k):
+        m = JointState(name=['j1', 'j2'], position=[0.1 * k, 0.0], velocity=[0.0, 0.0],
+                       effort=[1.0, 2.0])
+        m.header.stamp.sec, m.header.stamp.nanosec = 1, 1_000_000 * k
+        return m
+    log = rec.RunLog()
+    for k in range(1, 4):
+        data = serialize_message(js(k))
+        assert rec.raw_stamp(data) == pytest.approx(1.0 + 0.001 * k)
+        log.add_raw(names.JOINT_STATES, data, JointState)
+    assert log.sim_time == pytest.approx(1.003) and log.samples == 3
+    w = WrenchStamped()
+    w.header.stamp.sec = 1_700_000_000                       # wall clock: not sim time
+    w.wrench.force.z = -5.0
+    log.add_raw(names.WRENCH, serialize_message(w), WrenchStamped)
+    clock = Clock()
+    clock.clock.sec = 2
+    log.add_raw(names.CLOCK, serialize_message(clock), Clock)
+    assert log.sim_time == 2.0                               # the clock, before any decode
+    status = SimStatus(sim_time=2.0, real_time_factor=0.5, achieved_rate=500.0,
+                       active_controller='joint_pid_controller', commands_in_time=0.25,
+                       holding=True, overruns=3, target_rate=1000.0)
+    log.add_raw(names.SIM_STATUS, serialize_message(status), SimStatus)
+    assert log.latest['active'] == 'joint_pid_controller'    # handled at once
+    cs = ControllerState(controller='joint_pid_controller', active=True, error=[0.3, 0.4],
+                         cycles=9)
+    cs.header.stamp.sec = 2
+    log.add_raw('/joint_pid_controller/controller_state', serialize_message(cs),
+                ControllerState)
+    assert log.latest['error']['joint_pid_controller'] == pytest.approx(0.5)
+    log.add_raw('/rosout', b'not kept', object)              # ignored
+    d = log.data()
+    assert d.t.tolist() == pytest.approx([1.001, 1.002, 1.003])
+    assert d.q[:, 0].tolist() == pytest.approx([0.1, 0.2, 0.3]) and log.samples == 3
+    # the wall-stamped wrench gets the sim time when it arrived (1.003), not the later 2.0
+    assert d.wrench_t.tolist() == pytest.approx([1.003]) and d.wrench[0, 2] == -5.0
+    assert d.status['commands_in_time'].tolist() == [0.25]
+    assert d.status['holding'].tolist() == [True] and d.status['overruns'].tolist() == [3]
+    assert d.status['target_rate'].tolist() == [1000.0]
+    assert d.controllers['joint_pid_controller']['cycles'].tolist() == [9]
+    assert log.decode_pending() == 0                         # nothing left
+
+
+def test_starts_with_stamp_and_sequence_track():
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    assert rec.starts_with_stamp(JointState) and rec.starts_with_stamp(Clock)
+    assert not rec.starts_with_stamp(String)
+    track = rec.SequenceTrack()
+    for seq in (3, 4, 6):
+        track.add(seq)
+    assert (track.sent, track.count, track.exact) == (4, 3, True)
+    track.add(2)
+    assert not track.exact and track.sent == 5
+
+
+def test_the_reader_profile_is_written_once_and_a_users_own_wins(tmp_path):
+    env = {}
+    path = rec.use_reader_profile(str(tmp_path), env)
+    assert env[rec.PROFILE_ENV] == path and '<max_samples>1000000' in open(path).read()
+    assert rec.use_reader_profile(str(tmp_path / 'b'), {rec.PROFILE_ENV: 'mine.xml'}) is None

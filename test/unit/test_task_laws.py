@@ -16,8 +16,9 @@ from robot_control_py.laws.force import (constraint_from_axes, constraint_from_n
 from robot_control_py.laws.impedance import (CartesianImpedance, CartesianSpringDamper,
                                              JointImpedance)
 from robot_control_py.laws.kinematics import (damped_inverse_psd, damped_pinv,
-                                              filtered_inverse_eigenvalues, pose_error,
-                                              psd_factor, so3_error, TaskDynamics)
+                                              filtered_inverse_eigenvalues, psd_factor,
+                                              TaskDynamics)
+from robot_control_py.spatial import pose_error, so3_error
 from robot_control_py.laws.task_space import (OperationalSpace, pd_gains,
                                               TaskSpaceInverseDynamics)
 from robot_control_py.model import Dynamics, load_robot
@@ -403,7 +404,7 @@ def test_hybrid_law_pushes_with_the_set_force_on_a_rigid_constraint(panda):
     dyn = Dynamics(panda)
     rng = np.random.default_rng(40)
     axes = np.array([True, True, False, True, True, True])
-    law = HybridMotionForce(panda, kp=100.0, kd=20.0, constraint=None)
+    law = HybridMotionForce(panda, kp=100.0, kd=20.0, constraint=None, k_fp=0.0, k_fi=0.0)
     st = _random_state(panda, rng, speed=0.3)
     ref = _offset_reference(dyn, st.q, rng, wrench=np.array([0, 0, -12.0, 0, 0, 0]),
                             motion_axes=axes)
@@ -459,11 +460,13 @@ def test_hybrid_torque_is_mr_11_61_with_the_exact_or_the_filtered_lambda(panda, 
     """The law's one-RNEA evaluation against MR 11.61 written out:
     ``J^T (P Lambda a + (I - P) F_f - Lambda Jdot dq) + h + b dq + N^T M a_0``. With
     lambda_eps = 0.5 (above the smallest eigenvalue of J M^-1 J^T, about 0.09) Lambda is
-    the filtered inverse, for which P Lambda a differs from Lambda a."""
+    the filtered inverse, for which P Lambda a differs from Lambda a. (MR's law: without the
+    friction compensation, which test_contact_laws checks.)"""
     dyn = Dynamics(panda)
     rng = np.random.default_rng(41)
     axes = np.array([True, True, False, True, True, True])
-    law = HybridMotionForce(panda, kp=100.0, kd=20.0, k_fp=0.5, lambda_eps=lambda_eps)
+    law = HybridMotionForce(panda, kp=100.0, kd=20.0, k_fp=0.5, lambda_eps=lambda_eps,
+                            friction_compensation=0.0)
     st = _random_state(panda, rng, speed=0.3)
     F_d = np.array([0.0, 0.0, -12.0, 0.0, 0.0, 0.0])
     ref = _offset_reference(dyn, st.q, rng, wrench=F_d, motion_axes=axes)

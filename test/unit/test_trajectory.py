@@ -16,11 +16,12 @@ except ImportError:     # run from the repository root without an install
 from robot_control_py.laws.base import JointReference, TaskReference  # noqa: E402
 from robot_control_py.trajectory.profiles import (  # noqa: E402
     CartesianLine, Cubic, CubicScaling, FigureEight, Hold, JointBrake, MultiSegment, Quintic,
-    QuinticScaling, TaskBrake, TaskHold, Trapezoidal, TrapezoidalScaling, ViaPoints, so3_exp,
-    so3_log, spline_velocities, via_point_velocities)
+    QuinticScaling, TaskBrake, TaskHold, Trapezoidal, TrapezoidalScaling, ViaPoints,
+    spline_velocities, via_point_velocities)
+from robot_control_py.spatial import quaternion_matrix, rpy_matrix, so3_exp, so3_log  # noqa: E402
 from robot_control_py.trajectory.scenario import (  # noqa: E402
     SCENARIO_DIR, Planner, build_segments, joint_goal, list_scenarios, load_scenario,
-    parse_scenario, quaternion_matrix, rpy_matrix)
+    parse_scenario)
 from robot_control_py.trajectory.validation import (  # noqa: E402
     PANDA_JOINT_LIMITS, PANDA_TASK_LIMITS, JointLimits, TrajectoryError, check_duration,
     check_joint_positions, check_times, check_waypoints, validate_joint_goal,

@@ -20,6 +20,9 @@ import numpy as np
 
 #: Below this distance from 1 the damping ratio counts as critical in the closed forms.
 _CRITICAL_TOL = 1e-12
+#: Natural frequency the controllers design for by default, rad/s (nodes and laws alike):
+#: well below pi times a 1 kHz state rate, and a 2 % settling time of 5.8 / w = 0.29 s.
+DEFAULT_NATURAL_FREQUENCY = 20.0
 
 
 def _pos(x, name):
@@ -533,3 +536,152 @@ def sampled_second_order_error_response(w, zeta, steps, dt):
         v += dt * (-kp * e - kd * v)
         e += dt * v
     return out
+
+
+# -- delay margin (a loop slower than its state rate) ---------------------------------------
+
+#: Share of its delay margin a controller claims as the command age it tolerates
+#: (JointCommand.max_age): the modes are estimated per axis, and the margin is a limit.
+DELAY_MARGIN_SHARE = 0.5
+
+
+def pd_delay_margin(kp, kd):
+    """Largest loop delay that unit-mass PD error dynamics tolerate, s.
+
+    ``e'' = -(kp e(t - tau) + kd e'(t - tau))``: the loop ``L(s) = (kp + kd s) e^(-s tau) /
+    s^2`` crosses 0 dB at ``w_c^2 = (kd^2 + sqrt(kd^4 + 4 kp^2)) / 2`` with the phase margin
+    ``pm = atan2(kd w_c, kp)``; it is stable iff ``tau < pm / w_c``. With ``kp = w^2``,
+    ``kd = 2 zeta w``: ``w_c = w sqrt(2 zeta^2 + sqrt(4 zeta^4 + 1))``, and for ``zeta = 1``
+    ``tau_max = 0.647 / w``: the time delays of seed 001 that limit the bandwidth.
+
+    Parameters
+    ----------
+    kp, kd : float or ndarray
+        Gains of unit-mass error dynamics, 1/s^2 and 1/s (>= 0, not both 0).
+
+    Returns
+    -------
+    float or ndarray
+        s; 0 for an undamped loop (``kd = 0``).
+    """
+    kp, kd = _nonneg(kp, 'kp'), _nonneg(kd, 'kd')
+    if np.any((kp == 0.0) & (kd == 0.0)):
+        raise ValueError('kp and kd are both 0: no loop')
+    wc = np.sqrt((kd * kd + np.sqrt(kd ** 4 + 4.0 * kp * kp)) / 2.0)
+    return _out(np.arctan2(kd * wc, kp) / wc)
+
+
+# -- sampled-loop stability (the state rate) ----------------------------------------------
+
+#: Control periods between the state a command is computed from and the period it acts in:
+#: 0 in lockstep, 1 in real time (the sim applies the newest command at each period, which
+#: answers the state before). The checks use 1, the worse case.
+COMMAND_DELAY = 1
+
+
+def _radius(M):
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def sampled_pid_radius(kp, kd, dt, ki=0.0, delay=COMMAND_DELAY):
+    """Spectral radius of unit-mass PID error dynamics as the sampled loop runs them.
+
+    The plant ``edd = -u`` is integrated semi-implicitly like the sim (``v += dt a``,
+    ``e += dt v``) with ``u = kp e + kd v + ki I`` (``I += dt e``) held over each period and
+    computed from the state ``delay`` periods before. The loop is stable iff the radius is
+    below 1 (seed 002, 11.4.1's bound is the ``dt -> 0`` limit of this one).
+
+    Parameters
+    ----------
+    kp, kd, ki : float
+        Gains of unit-mass error dynamics, 1/s^2, 1/s, 1/s^3.
+    dt : float
+        Control period, s.
+    delay : int
+        0 or 1.
+
+    Returns
+    -------
+    float
+    """
+    plant = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [dt, 0.0, 1.0]])    # [e, v, I]
+    feed = np.array([[dt * dt], [dt], [0.0]]) @ np.array([[kp, kd, ki]])
+    return _closed_loop_radius(plant, feed, delay, integral=ki != 0.0)
+
+
+def _closed_loop_radius(plant, feed, delay, integral):
+    """Radius of ``x+ = plant x - feed x_(k - delay)``; the last state is an integrator,
+    left out without integral action (it would only add the eigenvalue 1 of ``I``)."""
+    if not integral:
+        plant, feed = plant[:-1, :-1], feed[:-1, :-1]
+    k = plant.shape[0]
+    if delay == 0:
+        return _radius(plant - feed)
+    return _radius(np.block([[plant, -feed], [np.eye(k), np.zeros((k, k))]]))
+
+
+def sampled_velocity_pi_radius(kp, ki, dt, delay=COMMAND_DELAY):
+    """Spectral radius of velocity-input PI control (MR 11.3) as the sampled loop runs it.
+
+    ``e' = -u``, ``u = kp e + ki I`` held over each period, from the state ``delay`` periods
+    before (an ideal velocity drive).
+    """
+    plant = np.array([[1.0, 0.0], [dt, 1.0]])                                # [e, I]
+    feed = np.array([[dt], [0.0]]) @ np.array([[kp, ki]])
+    return _closed_loop_radius(plant, feed, delay, integral=ki != 0.0)
+
+
+def force_loop_radius(k_fp, k_fi, dt):
+    """Spectral radius of the PI force loop against a stiff contact (MR 11.5).
+
+    One cycle of the loop is ``F[k+1] = F_d + k_fp e[k] + k_fi I[k]`` with ``e = F_d - F``,
+    ``I += dt e`` (the contact follows the commanded force within a period), so
+    ``e[k+1] = -k_fp e[k] - k_fi I[k]``: stable iff the radius is below 1 (``k_fp < 1`` for
+    ``k_fi = 0``).
+    """
+    if k_fi == 0.0:
+        return abs(k_fp)
+    return _radius(np.array([[-(k_fp + k_fi * dt), -k_fi], [dt, 1.0]]))
+
+
+def max_stable_natural_frequency(dt, zeta=1.0, delay=COMMAND_DELAY):
+    """Largest ``w`` (rad/s) with ``kp = w^2``, ``kd = 2 zeta w`` stable in the sampled loop."""
+    lo, hi = 0.0, 10.0 / dt
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if sampled_pid_radius(mid * mid, 2.0 * zeta * mid, dt, delay=delay) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def sampled_stability_problem(kp, kd, dt, ki=0.0, inertia=1.0, labels=None, what='gains'):
+    """Why PID gains make the sampled loop unstable ('' if they do not), per axis.
+
+    Parameters
+    ----------
+    kp, kd, ki : float or array_like, shape (m,)
+        Gains in the units of ``inertia`` (N m/rad with kg m^2, or unit-mass 1/s^2).
+    dt : float
+        Control period, s.
+    inertia : float or array_like, shape (m,)
+        The smallest inertia each axis may have (kg m^2, kg; 1 for unit-mass gains).
+    labels : sequence of str, optional
+        Axis names for the message.
+    what : str
+        What the gains are, for the message.
+    """
+    kp, kd, ki, inertia = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                                for x in (kp, kd, ki, inertia)))
+    for i in range(kp.size):
+        kpi, kdi, kii, m = kp.flat[i], kd.flat[i], ki.flat[i], inertia.flat[i]
+        r = sampled_pid_radius(kpi / m, kdi / m, dt, kii / m)
+        if r >= 1.0:
+            label = labels[i] if labels is not None else f'axis {i}'
+            return (f'{what} on {label} (kp {kpi:g}, kd {kdi:g}, ki {kii:g}, inertia {m:.3g}) '
+                    f'make the loop sampled at {1.0 / dt:g} Hz unstable (spectral radius '
+                    f'{r:.3f} >= 1, with the one-period command delay of real time); lower '
+                    f'them (for critical damping w < {max_stable_natural_frequency(dt):.0f} '
+                    f'rad/s)')
+    return ''

@@ -256,7 +256,8 @@ class RunningMetrics:
     Parameters
     ----------
     n : int, optional
-        Number of joints (taken from the first update when omitted).
+        Number of joints (taken from the first update when omitted). A sample of another
+        size restarts the metrics at that size.
 
     Attributes
     ----------
@@ -294,8 +295,11 @@ class RunningMetrics:
             Whether the command was saturated (per joint, or one flag for all).
         """
         e = np.asarray(error, dtype=float)
-        if self._sum_sq is None:
-            self._alloc(e.shape[0] if e.ndim else 1)
+        size = e.shape[0] if e.ndim else 1
+        if self._sum_sq is None or size != self.n:
+            # First sample, or the error changed size (a task law replaced a joint law).
+            self.count = 0
+            self._alloc(size)
         np.multiply(e, e, out=self._tmp)
         self._sum_sq += self._tmp
         np.abs(e, out=self._tmp)

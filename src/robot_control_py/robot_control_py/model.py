@@ -107,6 +107,25 @@ def example_robot_data_dir():
         '(scripts/setup.sh) to create the virtual environment.')
 
 
+def urdf_path(name):
+    """Path of the URDF file robot ``name`` is built from (Pinocchio, MuJoCo, /robot_description).
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not one of ``robot_names()``.
+    """
+    if name not in ROBOTS:
+        raise ValueError(f"unknown robot '{name}': choose one of {', '.join(ROBOTS)}")
+    return os.path.join(example_robot_data_dir(), ROBOTS[name].urdf)
+
+
+def urdf_text(name):
+    """The URDF text of robot ``name``, exactly as in its file (what /robot_description says)."""
+    with open(urdf_path(name), encoding='utf-8') as f:
+        return f.read()
+
+
 @dataclass
 class Robot:
     """A loaded robot: the reduced Pinocchio model plus the facts both sims share.
@@ -190,7 +209,7 @@ def load_robot(name='panda', mass_scale=1.0):
     if not (np.isfinite(mass_scale) and mass_scale > 0.0):
         raise ValueError(f'mass_scale must be a positive number, got {mass_scale}')
     spec = ROBOTS[name]
-    full = pin.buildModelFromUrdf(os.path.join(example_robot_data_dir(), spec.urdf))
+    full = pin.buildModelFromUrdf(urdf_path(name))
     tool_frames = _descendant_frames(full, spec.flange_frame)
     if spec.locked_joints:
         q_lock = pin.neutral(full)
@@ -336,8 +355,77 @@ def _motion_axis(model, jid):
     return 'slide', lin / np.linalg.norm(lin)
 
 
+#: Default time constant of the end-effector contact (MuJoCo ``solref[0]``), s.
+CONTACT_TIMECONST = 0.005
+#: Default damping ratio of the end-effector contact (MuJoCo ``solref[1]``).
+CONTACT_DAMPRATIO = 1.0
+#: MuJoCo ``solimp`` of the end-effector contact: impedance 0.5 at first touch rising to 0.99
+#: at 0.2 mm penetration, a contact that stiffens with load as a Hertzian one does (panda:
+#: 2 N press it 0.024 mm in, 10 N 0.068 mm, about 1.5e5 N/m) and takes no force step at
+#: touchdown (a damper at full impedance would push back 2 m_n v / timeconst at once).
+CONTACT_SOLIMP = (0.5, 0.99, 0.0002, 0.5, 2.0)
+#: Ways of simulating the surface's Coulomb friction (see ``build_mujoco_spec``).
+FRICTION_MODELS = ('coulomb', 'mujoco')
+#: Half-size of the surface (a box of this half-width and ``SURFACE_THICKNESS`` half-depth), m.
+SURFACE_HALF_WIDTH = 2.0
+SURFACE_THICKNESS = 0.05
+
+
+def surface_plane(surface, surface_offset=0.0, surface_normal=None):
+    """Plane of a contact surface: unit normal (out of the surface) and a point on it.
+
+    Parameters
+    ----------
+    surface : {'none', 'table', 'wall', 'plane'}
+        'table': the plane z = offset, normal +z. 'wall': the plane x = offset, normal -x
+        (the robot pushes along +x). 'plane': the plane ``n . x = offset`` with
+        ``n = surface_normal`` normalised (default +z, a table).
+    surface_offset : float
+        Table height, wall position (m), or ``n . x`` of the plane's points (m).
+    surface_normal : array_like, shape (3,), optional
+        World-frame normal of a 'plane', any non-zero length; it points out of the surface,
+        towards the robot (the side the end effector touches). Ignored otherwise.
+
+    Returns
+    -------
+    normal : ndarray, shape (3,) or None
+        Unit normal, world frame (None for 'none').
+    point : ndarray, shape (3,) or None
+        The point of the plane nearest the world origin, m.
+    """
+    if surface not in names.SURFACES:
+        raise ValueError(f"surface must be one of {names.SURFACES}, got '{surface}'")
+    offset = float(surface_offset)
+    if not np.isfinite(offset):
+        raise ValueError(f'surface_offset must be finite, got {surface_offset}')
+    if surface == 'none':
+        return None, None
+    if surface == 'table':
+        n = np.array([0.0, 0.0, 1.0])
+    elif surface == 'wall':
+        n, offset = np.array([-1.0, 0.0, 0.0]), -offset
+    else:
+        n = np.array([0.0, 0.0, 1.0] if surface_normal is None else surface_normal,
+                     dtype=float).reshape(-1)
+        norm = np.linalg.norm(n) if n.shape == (3,) else 0.0
+        if not (np.isfinite(norm) and norm > 1e-9):
+            raise ValueError(f'surface_normal must be a finite non-zero 3-vector, '
+                             f'got {surface_normal}')
+        n = n / norm
+    return n, offset * n
+
+
+def _frame_with_z(n):
+    """Rotation matrix whose third column is the unit vector ``n``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, n)
+    x /= np.linalg.norm(x)
+    return np.column_stack((x, np.cross(n, x), n))
+
+
 def build_mujoco_spec(robot, timestep=0.001, surface='none', surface_offset=0.0,
-                      surface_friction=0.0):
+                      surface_friction=0.0, surface_normal=None, contact_timeconst=None,
+                      contact_dampratio=CONTACT_DAMPRATIO, friction_model='coulomb'):
     """Build the MuJoCo model of ``robot`` from its Pinocchio model.
 
     Parameters
@@ -346,14 +434,30 @@ def build_mujoco_spec(robot, timestep=0.001, surface='none', surface_offset=0.0,
         From ``load_robot`` (mass_scale must be 1).
     timestep : float
         MuJoCo time step, s.
-    surface : {'none', 'table', 'wall'}
-        Optional rigid contact surface: 'table' is the plane z = surface_offset
-        (normal +z); 'wall' is the plane x = surface_offset (normal -x, the robot
-        pushes along +x).
+    surface : {'none', 'table', 'wall', 'plane'}
+        Optional rigid contact surface, see ``surface_plane``: a box whose face is the
+        plane, 4 m wide.
     surface_offset : float
-        Height of the table or x position of the wall, m (world frame).
+        Table height, wall position or plane offset, m (world frame).
     surface_friction : float
-        Coulomb friction coefficient; 0 gives a frictionless surface.
+        Coulomb friction coefficient mu (>= 0); 0 gives a frictionless surface.
+    surface_normal : array_like, shape (3,), optional
+        Normal of a 'plane' surface (world frame, pointing towards the robot).
+    contact_timeconst : float, optional
+        Time constant of the end-effector contact (MuJoCo ``solref[0]``), s, at least
+        ``2 * timestep`` (MuJoCo's stability bound); default ``max(CONTACT_TIMECONST,
+        2 * timestep)``. MuJoCo's contact is a spring-damper in the contact's own apparent
+        mass (reference acceleration ``-b v - k r``, ``b = 2 / (d_max timeconst)``), blended
+        with the free motion by the impedance ``CONTACT_SOLIMP``: it stiffens with load
+        (panda: 0.068 mm at 10 N) and takes no force step at touchdown.
+    contact_dampratio : float
+        Damping ratio of the contact (``solref[1]``, > 0; 1 = critical, no bounce).
+    friction_model : {'coulomb', 'mujoco'}
+        'coulomb' (default): MuJoCo resolves the normal contact only (``condim`` 1) and
+        ``robot_sim_py.sim_core.SimCore`` applies Coulomb friction at the contact point each
+        step (``surface_friction`` is stored as the surface geom's sliding friction for it).
+        'mujoco': MuJoCo's own convex friction (``condim`` 3, pyramidal cone), which makes a
+        sliding end effector hop off the surface (docs/sim.md, contact model).
 
     Returns
     -------
@@ -361,14 +465,28 @@ def build_mujoco_spec(robot, timestep=0.001, surface='none', surface_offset=0.0,
         Bodies are named after their URDF links; the tool beyond the flange is the
         body ``names.TOOL_BODY``, with sites ``names.FT_SITE`` (flange, where the
         force and torque sensors ``names.FT_FORCE`` and ``names.FT_TORQUE`` sit)
-        and ``names.EE_SITE``; actuators are torque motors named after the joints.
+        and ``names.EE_SITE`` and the contact sphere ``names.EE_GEOM`` (radius
+        ``robot.spec.contact_radius``, centred on the EE point, massless: the tool's
+        inertia is the body's); the surface is the geom ``names.SURFACE_GEOM``; actuators
+        are torque motors named after the joints.
     """
     import mujoco
 
-    if surface not in names.SURFACES:
-        raise ValueError(f"surface must be one of {names.SURFACES}, got '{surface}'")
+    normal, point = surface_plane(surface, surface_offset, surface_normal)
     if not (timestep > 0.0):
         raise ValueError(f'timestep must be positive, got {timestep}')
+    if not (np.isfinite(surface_friction) and surface_friction >= 0.0):
+        raise ValueError(f'surface_friction must be >= 0, got {surface_friction}')
+    if contact_timeconst is None:
+        contact_timeconst = max(CONTACT_TIMECONST, 2.0 * timestep)
+    if not (np.isfinite(contact_timeconst) and contact_timeconst >= 2.0 * timestep * 0.999):
+        raise ValueError(f'contact_timeconst must be at least 2 * timestep = {2 * timestep:g} '
+                         f's (MuJoCo stability), got {contact_timeconst}')
+    if not (np.isfinite(contact_dampratio) and contact_dampratio > 0.0):
+        raise ValueError(f'contact_dampratio must be positive, got {contact_dampratio}')
+    if friction_model not in FRICTION_MODELS:
+        raise ValueError(f"friction_model must be one of {FRICTION_MODELS}, "
+                         f"got '{friction_model}'")
     model = robot.model
     spec = mujoco.MjSpec()
     spec.modelname = robot.name
@@ -416,27 +534,25 @@ def build_mujoco_spec(robot, timestep=0.001, surface='none', surface_offset=0.0,
     ee_in_flange = flange.placement.actInv(model.frames[robot.ee_frame_id].placement)
     tool_body.add_site(name=names.EE_SITE, pos=ee_in_flange.translation,
                        quat=_quat_wxyz(ee_in_flange.rotation), size=[0.005, 0.005, 0.005])
+    # Both geoms carry the same contact parameters (MuJoCo mixes those of the pair).
+    native = friction_model == 'mujoco' and surface_friction > 0.0
+    contact = dict(contype=1, conaffinity=1, condim=3 if native else 1,
+                   friction=[surface_friction, 0.0, 0.0],
+                   solref=[contact_timeconst, contact_dampratio], solimp=list(CONTACT_SOLIMP))
     tool_body.add_geom(name=names.EE_GEOM, type=mujoco.mjtGeom.mjGEOM_SPHERE,
                        size=[robot.spec.contact_radius, 0, 0], pos=ee_in_flange.translation,
-                       contype=1, conaffinity=1, condim=3 if surface_friction > 0 else 1,
-                       friction=[surface_friction, 0.005, 0.0001], mass=0,
-                       solref=[2 * timestep, 1.0], solimp=[0.95, 0.99, 0.001, 0.5, 2])
+                       mass=0, **contact)
     spec.add_sensor(name=names.FT_FORCE, type=mujoco.mjtSensor.mjSENS_FORCE,
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname=names.FT_SITE)
     spec.add_sensor(name=names.FT_TORQUE, type=mujoco.mjtSensor.mjSENS_TORQUE,
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname=names.FT_SITE)
-    if surface != 'none':
-        half = 2.0
-        if surface == 'table':
-            pos, size = [0.0, 0.0, surface_offset - 0.05], [half, half, 0.05]
-        else:
-            pos, size = [surface_offset + 0.05, 0.0, 0.0], [0.05, half, half]
+    if normal is not None:
+        # A box whose +z face is the plane: its centre lies half a thickness below it.
+        R = _frame_with_z(normal)
         spec.worldbody.add_geom(name=names.SURFACE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
-                                pos=pos, size=size, contype=1, conaffinity=1,
-                                condim=3 if surface_friction > 0 else 1,
-                                friction=[surface_friction, 0.005, 0.0001],
-                                solref=[2 * timestep, 1.0],
-                                solimp=[0.95, 0.99, 0.001, 0.5, 2])
+                                pos=point - SURFACE_THICKNESS * normal, quat=_quat_wxyz(R),
+                                size=[SURFACE_HALF_WIDTH, SURFACE_HALF_WIDTH,
+                                      SURFACE_THICKNESS], **contact)
     return spec
 
 
@@ -460,3 +576,26 @@ def build_mujoco(robot, **kwargs):
     mujoco.MjModel
     """
     return build_mujoco_spec(robot, **kwargs).compile()
+
+
+def inertia_bounds(robot, samples=200, seed=0):
+    """Per-joint extremes of the inertia and gravity over the workspace.
+
+    The diagonal of ``M(q)`` plus the rotor inertia (armature) and ``|g(q)|`` at home and at
+    ``samples`` random configurations in the joint range (continuous joints: [-pi, pi]).
+
+    Returns
+    -------
+    m_min, m_max, g_max : ndarray, shape (n,)
+        kg m^2, kg m^2, N m.
+    """
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(seed)
+    lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    m_min, m_max, g_max = np.full(robot.n, np.inf), np.zeros(robot.n), np.zeros(robot.n)
+    for q in [robot.home] + list(rng.uniform(lo, hi, size=(samples, robot.n))):
+        m = np.diag(pin.crba(model, data, q)) + model.armature
+        m_min, m_max = np.minimum(m_min, m), np.maximum(m_max, m)
+        g_max = np.maximum(g_max, np.abs(pin.computeGeneralizedGravity(model, data, q)))
+    return m_min, m_max, g_max

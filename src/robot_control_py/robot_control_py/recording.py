@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import importlib
 import os
 import re
+import struct
 import sys
 import threading
 import time
@@ -33,6 +34,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import names
+from .conversions import (quaternion_vector, spatial_vector, stamp_seconds, wrench_vector,
+                          xyz)
 
 _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16',
                'uint16', 'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
@@ -237,10 +240,6 @@ class McapRecording:
 
 # ---------------------------------------------------------------- in-memory run log
 
-def _stamp(header):
-    return header.stamp.sec + 1e-9 * header.stamp.nanosec
-
-
 @dataclass
 class RunData:
     """Arrays of one run, sim time in s (see :meth:`RunLog.data`).
@@ -275,6 +274,11 @@ class RunData:
         (sim time, controller name) each time the active controller changed ('' = none).
     status_t, status_rtf, status_rate : ndarray, shape (S,)
         /sim/status: sim time, real-time factor, achieved step rate (Hz).
+    status : dict
+        More /sim/status fields, each an ndarray of shape (S,) matching ``status_t``:
+        ``commands_in_time`` (fraction), ``holding`` (bool), ``overruns``, ``steps``,
+        ``rejected_commands``, ``stale_commands``, ``protective_stops`` (counts),
+        ``latency_p99`` (s), ``lockstep`` (bool), ``target_rate`` (Hz).
     events : list of (float, str)
         Launcher events (sim time, text), e.g. switches and pushes it requested.
     """
@@ -302,6 +306,7 @@ class RunData:
     status_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     status_rtf: np.ndarray = field(default_factory=lambda: np.zeros(0))
     status_rate: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    status: Dict[str, np.ndarray] = field(default_factory=dict)
     events: list = field(default_factory=list)
 
 
@@ -327,6 +332,7 @@ def clip(data, t0=-np.inf, t1=np.inf):
     k = keep(data.status_t)
     d.status_t, d.status_rtf, d.status_rate = (data.status_t[k], data.status_rtf[k],
                                                data.status_rate[k])
+    d.status = {key: v[k] for key, v in data.status.items()}
     d.controllers = {}
     for name, c in data.controllers.items():
         k = keep(c['t'])
@@ -357,11 +363,53 @@ def _sorted(t, *columns):
     return (t[keep],) + tuple(np.asarray(c)[order][keep] for c in columns)
 
 
+#: /sim/status fields kept in :attr:`RunData.status` (name -> numpy dtype).
+STATUS_FIELDS = {'commands_in_time': float, 'holding': bool, 'overruns': np.int64,
+                 'steps': np.int64, 'rejected_commands': np.int64,
+                 'stale_commands': np.int64, 'protective_stops': np.int64,
+                 'latency_p99': float, 'lockstep': bool, 'target_rate': float}
+#: s (wall clock) between two decodes of one controller's state for the live display.
+LIVE_DECODE_PERIOD = 0.2
+
+
+def starts_with_stamp(cls):
+    """Whether messages of ``cls`` start with a stamp (a Header or a Time field), which
+    :func:`raw_stamp` reads."""
+    try:
+        first = next(iter(cls.get_fields_and_field_types().values()), '')
+    except AttributeError:
+        return False
+    return first in ('std_msgs/Header', 'builtin_interfaces/Time')
+
+
+def raw_stamp(data):
+    """Sim time (s) of the ``builtin_interfaces/Time`` that starts a CDR message.
+
+    The first field of ``std_msgs/Header`` and of ``rosgraph_msgs/Clock`` is that stamp:
+    after the 4-byte encapsulation header, int32 ``sec`` and uint32 ``nanosec`` in the
+    byte order the header names. Reading it costs no deserialisation.
+
+    Parameters
+    ----------
+    data : bytes
+        CDR-serialized message.
+
+    Returns
+    -------
+    float
+    """
+    sec, nsec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec + 1e-9 * nsec
+
+
 class RunLog:
     """Signals of a run, appended from message callbacks (cheap), read as :class:`RunData`.
 
     The ``on_*`` methods take deserialized messages; the ``add_*`` methods take plain
-    numbers (used by the ``on_*`` methods, and by tests).
+    numbers (used by the ``on_*`` methods, and by tests). :meth:`add_raw` takes a
+    serialized message and keeps the bytes: the sim time it advances, the sim status and
+    the active controller are read at once (the live values of the launcher), the rest is
+    deserialised by :meth:`data`, after the run, so that a callback costs microseconds.
 
     Attributes
     ----------
@@ -384,26 +432,36 @@ class RunLog:
         self._ctrl: Dict[str, dict] = {}
         self.active_events = []
         self._status = ([], [], [])
+        self._status_more = {}
         self.events = []
         self.latest = {'error': {}, 'rtf': float('nan'), 'active': '', 'status': None}
         self._wall_stamped = {}
+        self._pending = []          # (topic, class, bytes, sim time on arrival)
+        self._raw_states = 0
+        self._fallback = None
+        self._live_next = {}
 
     @property
     def samples(self):
-        """Number of /joint_states samples so far."""
-        return len(self._js[0])
+        """Number of /joint_states samples so far (decoded or not)."""
+        return len(self._js[0]) + self._raw_states
+
+    @property
+    def state_time(self):
+        """Stamp of the latest /joint_states sample, s (-inf before the first)."""
+        return max(self._js[0][-1:], default=float('-inf'))
 
     # -- time
     def _time(self, topic, header=None):
         """Sim time of a message: its stamp if that is sim time, else the latest sim time."""
         if header is not None:
-            t = _stamp(header)
+            t = stamp_seconds(header.stamp)
             wall = self._wall_stamped.get(topic)
             if wall is None:
                 wall = self._wall_stamped[topic] = t > WALL_STAMP_THRESHOLD
             if not wall and t > 0.0:
                 return t
-        return self.sim_time
+        return self.sim_time if self._fallback is None else self._fallback
 
     def set_sim_time(self, t):
         """Advance the latest sim time (never backwards)."""
@@ -483,17 +541,20 @@ class RunLog:
                 self.active_events.append((float(t), name))
         self.latest['active'] = name
 
-    def add_status(self, t, rtf, rate):
-        """One /sim/status sample: time s, real-time factor, achieved rate Hz."""
+    def add_status(self, t, rtf, rate, **fields):
+        """One /sim/status sample: time s, real-time factor, achieved rate Hz, and any of
+        :data:`STATUS_FIELDS` (missing ones are NaN, False or 0)."""
         with self._lock:
             for store, v in zip(self._status, (t, rtf, rate)):
                 store.append(float(v))
+            for key in STATUS_FIELDS:
+                self._status_more.setdefault(key, []).append(fields.get(key))
         self.latest['rtf'] = float(rtf)
 
     # -- message handlers (deserialized messages)
     def on_clock(self, msg):
         """rosgraph_msgs/Clock."""
-        self.set_sim_time(msg.clock.sec + 1e-9 * msg.clock.nanosec)
+        self.set_sim_time(stamp_seconds(msg.clock))
 
     def on_joint_state(self, msg):
         """sensor_msgs/JointState."""
@@ -507,27 +568,23 @@ class RunLog:
         p = msg.points[0]
         n = len(p.positions)
         t = self._time(names.JOINT_REFERENCE, msg.header)
-        t += p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+        t += stamp_seconds(p.time_from_start)
         self.add_joint_reference(t, p.positions, p.velocities if len(p.velocities) else
                                  [0.0] * n, p.accelerations if len(p.accelerations) else
                                  [0.0] * n)
 
     def on_task_reference(self, msg):
         """robot_interfaces_msgs/TaskReference."""
-        p, o = msg.pose.position, msg.pose.orientation
-        tw, w = msg.twist, msg.wrench
         self.add_task_reference(
-            self._time(names.TASK_REFERENCE, msg.header), (p.x, p.y, p.z),
-            (o.x, o.y, o.z, o.w),
-            (tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z),
-            (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z),
+            self._time(names.TASK_REFERENCE, msg.header), xyz(msg.pose.position),
+            quaternion_vector(msg.pose.orientation),
+            spatial_vector(msg.twist.linear, msg.twist.angular), wrench_vector(msg.wrench),
             list(msg.motion_axes))
 
     def on_wrench(self, msg):
         """geometry_msgs/WrenchStamped."""
-        f, m = msg.wrench.force, msg.wrench.torque
         self.wrench_frame = msg.header.frame_id
-        self.add_wrench(self._time(names.WRENCH, msg.header), (f.x, f.y, f.z, m.x, m.y, m.z))
+        self.add_wrench(self._time(names.WRENCH, msg.header), wrench_vector(msg.wrench))
 
     def on_controller_state(self, msg, topic=''):
         """robot_interfaces_msgs/ControllerState."""
@@ -542,7 +599,8 @@ class RunLog:
         """robot_interfaces_msgs/SimStatus."""
         self.latest['status'] = msg
         self.set_sim_time(msg.sim_time)
-        self.add_status(msg.sim_time, msg.real_time_factor, msg.achieved_rate)
+        self.add_status(msg.sim_time, msg.real_time_factor, msg.achieved_rate,
+                        **{k: getattr(msg, k) for k in STATUS_FIELDS if hasattr(msg, k)})
         self.set_active(msg.sim_time, msg.active_controller)
 
     def on_active_controller(self, msg):
@@ -566,9 +624,64 @@ class RunLog:
             return lambda msg: self.on_controller_state(msg, topic)
         return None
 
+    # -- serialized messages
+    def keeps(self, topic):
+        """Whether the log keeps ``topic`` (it has a handler for it)."""
+        return self.handler(topic) is not None
+
+    def add_raw(self, topic, data, cls):
+        """One serialized message of ``topic`` (of class ``cls``), from a raw subscription.
+
+        Cheap: /clock and /joint_states advance :attr:`sim_time` from their stamp bytes,
+        /sim/status and /active_controller (rare) are handled at once, a controller's
+        state is decoded for :attr:`latest` at most every ``LIVE_DECODE_PERIOD`` s; the
+        bytes wait for :meth:`data` otherwise. Topics the log does not keep are ignored.
+        """
+        from rclpy.serialization import deserialize_message
+        if topic in (names.SIM_STATUS, names.ACTIVE_CONTROLLER):
+            self.handler(topic)(deserialize_message(data, cls))
+            return
+        if topic == names.CLOCK:
+            self.set_sim_time(raw_stamp(data))
+            return
+        if not self.keeps(topic):
+            return
+        if topic == names.JOINT_STATES:
+            self._raw_states += 1
+            self.set_sim_time(raw_stamp(data))
+        elif topic.endswith('/controller_state'):
+            now = time.monotonic()
+            if now >= self._live_next.get(topic, 0.0):
+                self._live_next[topic] = now + LIVE_DECODE_PERIOD
+                msg = deserialize_message(data, cls)
+                if msg.active and len(msg.error):
+                    name = msg.controller or topic.strip('/').split('/')[0]
+                    self.latest['error'][name] = float(np.linalg.norm(msg.error))
+        self._pending.append((topic, cls, data, self.sim_time))
+
+    def decode_pending(self):
+        """Deserialise the messages :meth:`add_raw` kept, in arrival order; returns how many."""
+        from rclpy.serialization import deserialize_message
+        with self._lock:
+            pending, self._pending = self._pending, []
+            self._raw_states -= sum(1 for p in pending if p[0] == names.JOINT_STATES)
+        handlers = {}
+        try:
+            for topic, cls, data, t in pending:
+                handler = handlers.get(topic)
+                if handler is None:
+                    handler = handlers[topic] = self.handler(topic)
+                self._fallback = t
+                handler(deserialize_message(data, cls))
+        finally:
+            self._fallback = None
+        return len(pending)
+
     # -- reading
     def data(self):
-        """Copy everything into a :class:`RunData` of numpy arrays, sorted by time."""
+        """Copy everything into a :class:`RunData` of numpy arrays, sorted by time
+        (serialized messages are deserialised first)."""
+        self.decode_pending()
         with self._lock:
             n = len(self.joint_names)
             d = RunData(joint_names=list(self.joint_names), wrench_frame=self.wrench_frame,
@@ -584,7 +697,11 @@ class RunLog:
                         _matrix(self._task[5], 6))
             d.task_motion_axes = np.nan_to_num(axes, nan=1.0).astype(bool)
             d.wrench_t, d.wrench = _sorted(self._wrench[0], _matrix(self._wrench[1], 6))
-            d.status_t, d.status_rtf, d.status_rate = _sorted(*self._status)
+            more = [np.array([np.nan if v is None else v for v in self._status_more.get(
+                k, [None] * len(self._status[0]))], dtype=float) for k in STATUS_FIELDS]
+            d.status_t, d.status_rtf, d.status_rate, *more = _sorted(*self._status, *more)
+            d.status = {k: (np.nan_to_num(v, nan=0.0).astype(dtype) if dtype is not float
+                            else v) for (k, dtype), v in zip(STATUS_FIELDS.items(), more)}
             for name, c in self._ctrl.items():
                 cols = _sorted(c['t'], np.array(c['active'], dtype=bool),
                                _matrix(c['error']), _matrix(c['reference']),
@@ -604,7 +721,58 @@ class RunLog:
 
 # ---------------------------------------------------------------- rclpy glue
 
-def adapted_qos(publishers, depth=1000):
+#: Subscription history depth of the recorder: a backlog of this many messages per topic
+#: waits in the DDS reader (native threads, no GIL) until the recorder's thread takes it,
+#: so a recorder that falls behind under load loses nothing (100 s of a 1 kHz topic).
+RECORDER_DEPTH = 100000
+
+
+#: Fast DDS XML profile for a recording process: a reader may hold up to a million samples
+#: (Fast DDS's default limit is 5000 per reader, whatever the history depth: a recorder
+#: more than 5 s of a 1 kHz topic behind lost the rest). Only the resource limits are set;
+#: the QoS (depth, reliability, durability) stays what rclpy asks for.
+READER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_reader profile_name="robot_control_py_recorder" is_default_profile="true">
+    <topic>
+      <resourceLimitsQos>
+        <max_samples>1000000</max_samples>
+        <max_instances>1</max_instances>
+        <max_samples_per_instance>1000000</max_samples_per_instance>
+        <allocated_samples>100</allocated_samples>
+      </resourceLimitsQos>
+    </topic>
+  </data_reader>
+</profiles>
+"""
+PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+
+
+def use_reader_profile(folder, environ=None):
+    """Make this process's Fast DDS readers deep (:data:`READER_PROFILE`), before rclpy starts.
+
+    Writes the profile into ``folder`` and points ``FASTRTPS_DEFAULT_PROFILES_FILE`` at it,
+    unless that variable is set already (a user's own profile wins). Call it before the
+    first node of the process is created and after the children were started (they must
+    not inherit it).
+
+    Returns
+    -------
+    str or None
+        The profile's path, or None when a profile was already set.
+    """
+    environ = os.environ if environ is None else environ
+    if environ.get(PROFILE_ENV):
+        return None
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, 'recorder_fastdds.xml')
+    with open(path, 'w') as f:
+        f.write(READER_PROFILE)
+    environ[PROFILE_ENV] = path
+    return path
+
+
+def adapted_qos(publishers, depth=RECORDER_DEPTH):
     """Subscription QoS that matches every publisher (as rosbag2 does).
 
     Reliable only if every publisher is reliable, transient-local only if every publisher
@@ -633,7 +801,9 @@ class Recorder:
 
     A timer on ``node`` looks for new topics every ``discovery_period`` seconds and
     subscribes (``raw=True``) to each one that has a publisher; each message is written as
-    received (no re-serialization) and deserialized only for the topics the log keeps.
+    received (no re-serialization) and handed to the log as bytes (:meth:`RunLog.add_raw`).
+    The publisher's sequence number of each message is tracked per topic (:attr:`sequence`),
+    so that what the recording lacks can be counted (:func:`sequence_report`).
 
     Parameters
     ----------
@@ -645,8 +815,9 @@ class Recorder:
         Topics to record; default: every topic (``ros2 bag record -a``).
     exclude : collection of str
         Topics never recorded.
-    discovery_period : float
-        s (wall clock).
+    discovery_period : float or None
+        s (wall clock); None: no timer, the owner calls :meth:`discover` (and
+        :meth:`take_all` instead of an executor, as :class:`RecorderThread` does).
 
     Attributes
     ----------
@@ -656,10 +827,17 @@ class Recorder:
         topic -> messages received.
     failed : dict
         topic -> reason, for topics that could not be recorded (unknown type...).
+    sequence : dict
+        topic -> :class:`SequenceTrack` of the publishers' sequence numbers.
+    last_message : float
+        ``time.monotonic()`` of the latest message (see :meth:`RecorderThread.drain`).
+    stamps : dict
+        topic -> latest stamp received (s), for topics whose messages start with a
+        ``std_msgs/Header`` or a ``builtin_interfaces/Time`` (read from the bytes).
     """
 
     def __init__(self, node, recording=None, log=None, topics=None, exclude=(),
-                 discovery_period=0.5, depth=1000):
+                 discovery_period=0.5, depth=RECORDER_DEPTH):
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
         self.node = node
         self.recording = recording
@@ -670,15 +848,18 @@ class Recorder:
         self.topics: Dict[str, str] = {}
         self.received: Dict[str, int] = {}
         self.failed: Dict[str, str] = {}
+        self.sequence: Dict[str, SequenceTrack] = {}
+        self.stamps: Dict[str, float] = {}
+        self.last_message = time.monotonic()
         self._subs = []
         self._group = MutuallyExclusiveCallbackGroup()
         self.paused = False
-        self._timer = node.create_timer(discovery_period, self.discover,
-                                        callback_group=self._group)
+        self._callbacks = []
+        self._timer = None if discovery_period is None else node.create_timer(
+            discovery_period, self.discover, callback_group=self._group)
 
     def discover(self):
         """Subscribe to topics that appeared since the last call; returns the new ones."""
-        from rclpy.serialization import deserialize_message
         new = []
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.topics or topic in self.failed or topic in self._exclude:
@@ -695,36 +876,214 @@ class Recorder:
                     self.recording.add_topic(topic, type_name)
             except (ImportError, AttributeError, ValueError, FileNotFoundError) as err:
                 self.failed[topic] = f'{type_name}: {err}'
-                self.node.get_logger().warning(f'not recording {topic}: {err}')
+                # An action's feedback type (pkg/action/X_FeedbackMessage) has no module
+                # attribute nor .msg file: known, said once at debug level.
+                log = (self.node.get_logger().debug if '/action/' in type_name
+                       else self.node.get_logger().warning)
+                log(f'not recording {topic}: {err}')
                 continue
-            handler = self.log.handler(topic) if self.log is not None else None
+            log = self.log if self.log is not None and self.log.keeps(topic) else None
             self.received[topic] = 0
+            track = self.sequence[topic] = SequenceTrack()
+            stamped = starts_with_stamp(cls)
+            stamps = self.stamps
 
-            def callback(data, info, topic=topic, cls=cls, handler=handler):
+            def callback(data, info, topic=topic, cls=cls, log=log, track=track,
+                         stamped=stamped):
                 if self.paused:
                     return
                 self.received[topic] += 1
+                self.last_message = time.monotonic()
+                track.add(info.get('publication_sequence_number'))
+                if stamped:
+                    t = raw_stamp(data)
+                    if t > stamps.get(topic, -1.0):
+                        stamps[topic] = t
                 if self.recording is not None:
                     self.recording.write(topic, data, info.get('received_timestamp'),
                                          info.get('source_timestamp'))
-                if handler is not None:
-                    handler(deserialize_message(data, cls))
+                if log is not None:
+                    log.add_raw(topic, data, cls)
 
             self._subs.append(self.node.create_subscription(
                 cls, topic, callback, adapted_qos(pubs, self._depth), raw=True,
                 callback_group=self._group))
+            self._callbacks.append((self._subs[-1], callback))
             self.topics[topic] = type_name
             new.append(topic)
         return new
 
+    def take_all(self, limit=1000):
+        """Take and handle what the subscriptions hold, at most ``limit`` messages per topic;
+        returns how many. Polling like this (no executor, no wait set) costs a few
+        microseconds per message; the DDS readers queue what comes meanwhile."""
+        n = 0
+        for sub, callback in self._callbacks:
+            with sub.handle:
+                for _ in range(limit):
+                    got = sub.handle.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    callback(got[0], got[1])
+                    n += 1
+        return n
+
     def close(self):
         """Stop recording: destroy the subscriptions and the timer (the node stays)."""
         self.paused = True
-        self._timer.cancel()
+        self._callbacks = []
         for sub in self._subs:
             self.node.destroy_subscription(sub)
         self._subs.clear()
-        self.node.destroy_timer(self._timer)
+        if self._timer is not None:
+            self._timer.cancel()
+            self.node.destroy_timer(self._timer)
+
+
+class SequenceTrack:
+    """The publishers' sequence numbers of one topic's received messages (DDS numbers every
+    message a writer sends, 1, 2, 3, ...): how many were sent between the first and the
+    last received, hence how many the subscription lost.
+
+    Exact for a topic with one publisher; with several (or a restarted one) the numbers
+    interleave, which :attr:`exact` tells.
+
+    Attributes
+    ----------
+    first, last : int or None
+        Lowest and highest sequence number received.
+    count : int
+        Messages received with a sequence number.
+    backwards : int
+        Times a number was not above the previous one (several publishers, or a restart).
+    """
+
+    __slots__ = ('first', 'last', 'count', 'backwards', '_prev')
+
+    def __init__(self):
+        self.first = self.last = self._prev = None
+        self.count = self.backwards = 0
+
+    def add(self, seq):
+        """One received message with publisher sequence number ``seq`` (None: unknown)."""
+        if seq is None:
+            return
+        if self._prev is not None and seq <= self._prev:
+            self.backwards += 1
+        if self.first is None or seq < self.first:
+            self.first = seq
+        if self.last is None or seq > self.last:
+            self.last = seq
+        self._prev = seq
+        self.count += 1
+
+    @property
+    def exact(self):
+        """Whether :attr:`sent` is exact (one publisher, numbers only rising)."""
+        return self.count > 0 and self.backwards == 0
+
+    @property
+    def sent(self):
+        """Messages sent from the first to the last received one (0 when none)."""
+        return 0 if self.first is None else self.last - self.first + 1
+
+
+class RecorderThread:
+    """A :class:`Recorder` on a node of its own, spun by an executor of its own in a thread.
+
+    The recorder then shares neither an executor nor a callback queue with anything else
+    in the process (the launcher's service calls, nodes of ``--one-process``).
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+    recording : McapRecording, optional
+    log : RunLog, optional
+    node_name : str
+    errors : list, optional
+        Where an exception raised in the spin thread goes, as text (default
+        :attr:`errors`).
+    **kwargs
+        Passed to :class:`Recorder` (``topics``, ``exclude``, ``discovery_period``...).
+
+    Attributes
+    ----------
+    recorder : Recorder
+    errors : list of str
+        An exception raised in the spin thread (the recording stopped there).
+    """
+
+    def __init__(self, context, recording=None, log=None, node_name='run_recorder',
+                 errors=None, discovery_period=0.25, idle=0.005, **kwargs):
+        from rclpy.node import Node
+        self.node = Node(node_name, context=context, start_parameter_services=False)
+        self.recorder = Recorder(self.node, recording, log, discovery_period=None, **kwargs)
+        self.errors = [] if errors is None else errors
+        self._period, self._idle = discovery_period, idle
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._poll, name='recorder', daemon=True)
+        self._thread.start()
+
+    def _poll(self):
+        """Discover and take in turn (no executor: it costs ten times more per message, and
+        rclpy 7.1's EventsExecutor fails on raw subscriptions that take the message info,
+        which carries the sequence numbers)."""
+        import traceback
+        next_discovery = 0.0
+        try:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if now >= next_discovery:
+                    self.recorder.discover()
+                    next_discovery = now + self._period
+                if self.recorder.take_all() == 0:
+                    self._stop.wait(self._idle)
+        except Exception as err:    # noqa: B902 - kept for the caller, the thread ends
+            if self.node.context.ok():
+                self.errors.append(f'recorder: {type(err).__name__}: {err}\n'
+                                   f'{traceback.format_exc(limit=-4)}')
+
+    def drain(self, quiet=0.3, timeout=10.0):
+        """Wait until no message arrived for ``quiet`` s (wall clock), at most ``timeout`` s:
+        the backlog the DDS readers hold is then written. Returns whether it went quiet."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if time.monotonic() - self.recorder.last_message >= quiet:
+                return True
+            time.sleep(0.02)
+        return False
+
+    def wait_for_stamps(self, t, topics, timeout=10.0, stuck=3.5):
+        """Wait until every topic of ``topics`` was recorded up to stamp ``t`` (s, within a
+        millisecond): on a busy machine the DDS readers get part of a stream late, repaired
+        from the publisher's history, and what is not repaired when the publisher exits is
+        lost. Gives up after ``timeout`` s, and on a topic whose stamp did not advance for
+        ``stuck`` s (more than a Fast DDS heartbeat period: nothing more is coming).
+        Returns the topics short of ``t`` (empty: all there)."""
+        start = time.monotonic()
+        seen = {}
+        while True:
+            now = time.monotonic()
+            short = []
+            for k in topics:
+                stamp = self.recorder.stamps.get(k, -1.0)
+                if stamp >= t - 1e-3:
+                    continue
+                if seen.get(k, (None,))[0] != stamp:
+                    seen[k] = (stamp, now)
+                if now - seen[k][1] < stuck:
+                    short.append(k)
+            if not short or now - start > timeout:
+                return [k for k in topics if self.recorder.stamps.get(k, -1.0) < t - 1e-3]
+            time.sleep(0.02)
+
+    def close(self):
+        """Stop the thread, the subscriptions and the node (the recording stays open)."""
+        self.recorder.paused = True
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.recorder.close()
+        self.node.destroy_node()
 
 
 def read_topics(path):
@@ -737,6 +1096,34 @@ def read_topics(path):
         out[ch.topic] = (summary.schemas[ch.schema_id].name,
                          summary.statistics.channel_message_counts.get(cid, 0))
     return out
+
+
+def load_run(path, log=None):
+    """A :class:`RunLog` of a recording.mcap, as the launcher's was fed during the run (every
+    message in the order it was written); e.g. to redraw a run's plots.
+
+    Parameters
+    ----------
+    path : str
+    log : RunLog, optional
+        Log to feed (default a new one).
+
+    Returns
+    -------
+    RunLog
+    """
+    from mcap.reader import make_reader
+    log = RunLog() if log is None else log
+    classes = {}
+    with open(path, 'rb') as f:
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            if not log.keeps(channel.topic) and channel.topic != names.CLOCK:
+                continue
+            cls = classes.get(schema.name)
+            if cls is None:
+                cls = classes[schema.name] = message_class(schema.name)
+            log.add_raw(channel.topic, message.data, cls)
+    return log
 
 
 def first_message(path, topic) -> Optional[object]:

@@ -21,7 +21,12 @@ metrics of :mod:`robot_control_py.metrics` (seed 002, Modern Robotics 11.2.1: ov
 * loop rate: the median of the controller's own ``loop_rate`` (ControllerState), Hz, and
   the number of ControllerState messages per second of sim time;
 * force error (task scenarios with force-controlled axes): desired minus measured force on
-  those axes, N, world frame.
+  those axes, N, world frame;
+* contact (task scenarios with force-controlled axes, :func:`contact_metrics`): along the
+  push direction ``d`` (the direction of the desired force), the touchdown (first measured
+  force >= ``CONTACT_THRESHOLD``) and its peak force, overshoot and settling time, the RMS
+  force error in contact, the fraction of the contact lost, the friction coefficient while
+  sliding and the peak force after the force is released (lift-off).
 
 Pure numpy; the forward kinematics is passed in (see :class:`Kinematics`).
 """
@@ -41,6 +46,60 @@ SATURATION_MARGIN = 1e-3
 MIN_WINDOW = 0.05
 #: A push recovery starts at the largest error within this many s after the push ends.
 PEAK_SEARCH = 0.5
+#: Contact metrics: touchdown threshold (N, as the contact transitions' default), the force
+#: below which the contact counts as lost (N), the settling band (fraction of the set
+#: force), the touchdown peak window (s) and the tangential speed above which the end
+#: effector slides (m/s).
+CONTACT_THRESHOLD = 2.0
+CONTACT_FLOOR = 0.05
+FORCE_BAND = 0.05
+TOUCHDOWN_WINDOW = 1.0
+SLIDING_SPEED = 0.005
+
+
+@dataclass
+class ContactMetrics:
+    """What happened at contact, along the push direction (see :func:`contact_metrics`).
+
+    Attributes
+    ----------
+    set_force : float
+        Largest desired force along the push direction, N.
+    max_force : float
+        Largest measured force along it, N.
+    touchdown_time, liftoff_time : float or None
+        First sample at or above ``threshold`` and last one above ``floor``, s.
+    touchdown_peak : float or None
+        Largest force in the ``TOUCHDOWN_WINDOW`` after touchdown (before the release), N.
+    overshoot : float or None
+        ``100 (touchdown_peak - set_force) / set_force``, % (0 when below).
+    settling_time : float or None
+        From touchdown until the force stays within ``band`` of the desired force up to the
+        release, s (inf: never).
+    rms_error : float or None
+        RMS of desired minus measured force from touchdown to the release, N.
+    contact_loss : float or None
+        Fraction of the samples from touchdown to lift-off at or below ``floor``.
+    friction_coefficient : float or None
+        Median ``|f_t| / f_n`` while sliding (tangential speed above ``SLIDING_SPEED``).
+    liftoff_peak : float or None
+        Largest force after the release starts (the last sample at full set force), N.
+    release_time : float or None
+        That last sample, s.
+    """
+
+    set_force: float = 0.0
+    max_force: float = 0.0
+    touchdown_time: Optional[float] = None
+    touchdown_peak: Optional[float] = None
+    overshoot: Optional[float] = None
+    settling_time: Optional[float] = None
+    rms_error: Optional[float] = None
+    contact_loss: Optional[float] = None
+    friction_coefficient: Optional[float] = None
+    liftoff_time: Optional[float] = None
+    liftoff_peak: Optional[float] = None
+    release_time: Optional[float] = None
 
 
 @dataclass
@@ -75,6 +134,8 @@ class ControllerResult:
         Joint error norm, rad (joint scenarios).
     force_rms, force_max : float or None
         Force error on force-controlled axes, N.
+    contact : ContactMetrics or None
+        Touchdown, force and lift-off metrics (task scenarios with force-controlled axes).
     steps : int
         Number of set-point steps analysed.
     pushes : int
@@ -101,6 +162,7 @@ class ControllerResult:
     joint_max: Optional[float] = None
     force_rms: Optional[float] = None
     force_max: Optional[float] = None
+    contact: Optional[ContactMetrics] = None
     steps: int = 0
     pushes: int = 0
     samples: int = 0
@@ -126,6 +188,12 @@ class Kinematics:
         self._pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         return (np.array(self.data.oMf[self.ee].translation),
                 np.array(self.data.oMf[self.flange].rotation))
+
+    def ee_pose(self, q):
+        """EE position (3,), m, and rotation (3, 3), world from EE, at ``q`` (rad)."""
+        self._pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        m = self.data.oMf[self.ee]
+        return np.array(m.translation), np.array(m.rotation)
 
 
 # ---------------------------------------------------------------- windows
@@ -260,6 +328,121 @@ def force_error(data, kinematics=None):
     force_axes = held(data.task_t, (~data.task_motion_axes[:, :3]).astype(float), t) > 0.5
     e = np.where(force_axes, desired - f, 0.0)
     return t, e, force_axes.any(axis=1)
+
+
+def contact_signals(data, kinematics=None):
+    """The measured and desired force along the push direction, from a run's recording.
+
+    The push direction ``d`` is the mean direction of the desired force (world frame) over
+    the samples where some linear axis is force-controlled.
+
+    Parameters
+    ----------
+    data : RunData
+    kinematics : callable, optional
+        ``q -> (p_ee, R_sensor)``: rotates a sensor-frame wrench to the world frame and gives
+        the EE speed for the friction coefficient.
+
+    Returns
+    -------
+    dict or None
+        ``t`` (W,) s; ``normal`` (W,) measured ``f . d``, N; ``desired`` (W,) ``f_d . d``;
+        ``force_controlled`` (W,) bool; ``tangential`` (W, 3) ``f - (f . d) d``, N;
+        ``speed`` (W,) tangential EE speed, m/s (None without kinematics); ``direction``
+        (3,). None without force-controlled samples.
+    """
+    if data.task_t.size == 0 or data.wrench_t.size == 0:
+        return None
+    keep = data.wrench_t >= data.task_t[0]
+    t, f = data.wrench_t[keep], data.wrench[keep, :3]
+    if data.wrench_frame not in ('', 'world') and kinematics is not None and data.t.size:
+        q = held(data.t, data.q, t)
+        f = np.array([kinematics(qk)[1] @ fk if np.all(np.isfinite(qk)) else fk * np.nan
+                      for qk, fk in zip(q, f)]).reshape(-1, 3)
+    desired = held(data.task_t, data.task_wrench[:, :3], t)
+    axes = held(data.task_t, (~data.task_motion_axes[:, :3]).astype(float), t) > 0.5
+    pressing = axes.any(axis=1)
+    if not pressing.any():
+        return None
+    mean = np.nanmean(desired[pressing], axis=0)
+    if not np.linalg.norm(mean) > 1e-9:
+        return None
+    d = mean / np.linalg.norm(mean)
+    normal = f @ d
+    speed = None
+    if kinematics is not None and data.t.size > 2:
+        p = ee_positions(data.q, kinematics)
+        v = held(data.t, np.gradient(p, data.t, axis=0), t)
+        speed = np.linalg.norm(v - np.outer(v @ d, d), axis=1)
+    return {'t': t, 'normal': normal, 'desired': np.nan_to_num(desired @ d),
+            'force_controlled': pressing, 'tangential': f - np.outer(normal, d),
+            'speed': speed, 'direction': d}
+
+
+def contact_metrics(t, normal, desired, tangential=None, speed=None,
+                    threshold=CONTACT_THRESHOLD, floor=CONTACT_FLOOR, band=FORCE_BAND,
+                    window=TOUCHDOWN_WINDOW, sliding_speed=SLIDING_SPEED):
+    """Touchdown, force regulation and lift-off metrics of one contact.
+
+    Parameters
+    ----------
+    t : ndarray, shape (W,)
+        Sample times, s.
+    normal : ndarray, shape (W,)
+        Measured force along the push direction, N (what the end effector applies).
+    desired : ndarray, shape (W,)
+        Desired force along it, N.
+    tangential : ndarray, shape (W, 3), optional
+        Measured force across the push direction, N (for the friction coefficient).
+    speed : ndarray, shape (W,), optional
+        Tangential speed of the end effector, m/s.
+    threshold, floor, band, window, sliding_speed : float
+        See the module constants (N, N, fraction, s, m/s).
+
+    Returns
+    -------
+    ContactMetrics
+        The touchdown fields are None when the force never reaches ``threshold``.
+    """
+    t = np.asarray(t, dtype=float)
+    f = np.nan_to_num(np.asarray(normal, dtype=float))
+    fd = np.nan_to_num(np.asarray(desired, dtype=float))
+    out = ContactMetrics(set_force=float(fd.max()) if fd.size else 0.0,
+                         max_force=float(f.max()) if f.size else 0.0)
+    hit = np.flatnonzero(f >= threshold)
+    if hit.size == 0:
+        return out
+    k0 = hit[0]
+    on = np.flatnonzero(f > floor)
+    k1 = on[-1]
+    out.touchdown_time, out.liftoff_time = float(t[k0]), float(t[k1])
+    out.contact_loss = float(np.mean(f[k0:k1 + 1] <= floor))
+    set_force = out.set_force
+    full = np.flatnonzero(fd >= (1.0 - band) * set_force) if set_force > 0 else np.zeros(0)
+    kr = int(full[-1]) if full.size and full[-1] >= k0 else k1
+    out.release_time = float(t[kr])
+    out.liftoff_peak = float(f[kr:].max())
+    peak_sel = slice(k0, max(kr, k0) + 1)
+    in_window = t[peak_sel] <= t[k0] + window
+    out.touchdown_peak = float(f[peak_sel][in_window].max())
+    if set_force > 0:
+        out.overshoot = max(0.0, 100.0 * (out.touchdown_peak - set_force) / set_force)
+        err = fd[k0:kr + 1] - f[k0:kr + 1]
+        out.rms_error = float(np.sqrt(np.mean(err ** 2)))
+        bad = np.flatnonzero(np.abs(err) > band * set_force)
+        if bad.size == 0:
+            out.settling_time = 0.0
+        elif bad[-1] == err.size - 1:
+            out.settling_time = math.inf
+        else:
+            out.settling_time = float(t[k0 + bad[-1] + 1] - t[k0])
+    if tangential is not None and speed is not None:
+        ft = np.linalg.norm(np.asarray(tangential, dtype=float), axis=1)
+        slide = (np.nan_to_num(np.asarray(speed, dtype=float)) > sliding_speed) \
+            & (f >= threshold)
+        if slide.any():
+            out.friction_coefficient = float(np.median(ft[slide] / f[slide]))
+    return out
 
 
 def step_times(data, threshold=1e-3):
@@ -405,6 +588,7 @@ def evaluate(data, kind='joint', effort_limit=None, kinematics=None, t_start=-ma
     e_joint = joint_error(data) if kind == 'joint' else None
     e_ee = ee_error(data, kinematics, kind) if kinematics is not None else None
     ft, fe, fany = force_error(data, kinematics)
+    contact = contact_signals(data, kinematics) if kind == 'task' else None
     dt = np.diff(data.t, append=data.t[-1:]) if data.t.size else np.zeros(0)
     if dt.size > 1:
         dt[-1] = np.median(dt[:-1])
@@ -445,6 +629,13 @@ def evaluate(data, kind='joint', effort_limit=None, kinematics=None, t_start=-ma
         fsel = _mask(ft, wins) & fany
         if fsel.any():
             r.force_rms, r.force_max = _norm_stats(fe[fsel])
+        if contact is not None:
+            csel = _mask(contact['t'], wins)
+            if (csel & contact['force_controlled']).any():
+                r.contact = contact_metrics(
+                    contact['t'][csel], contact['normal'][csel], contact['desired'][csel],
+                    contact['tangential'][csel],
+                    None if contact['speed'] is None else contact['speed'][csel])
         if limit is not None and data.tau.size and data.tau.shape[1] == limit.size:
             sat = np.any(np.abs(data.tau) >= (1.0 - SATURATION_MARGIN) * limit, axis=1)
             r.saturation_time = float(dt[sel & sat].sum())
@@ -551,4 +742,50 @@ def notes(results, kind):
             extra.append(f'{r.sim_rate:.0f} states/s of sim time')
         if extra:
             lines.append(f'{r.controller}: ' + '; '.join(extra))
+        if r.contact is not None:
+            lines.append(f'{r.controller}: contact: {contact_summary(r.contact)}')
     return lines
+
+
+def contact_summary(c):
+    """One line on a :class:`ContactMetrics` (what the notes print)."""
+    if c.touchdown_time is None:
+        return (f'no touchdown (set {_fmt(c.set_force)} N, largest force '
+                f'{_fmt(c.max_force)} N)')
+    parts = [f'set {_fmt(c.set_force)} N', f'touchdown peak {_fmt(c.touchdown_peak)} N '
+             f'(overshoot {_fmt(c.overshoot, digits=2)} %)',
+             f'settles in {_fmt(c.settling_time)} s',
+             f'RMS err {_fmt(c.rms_error)} N in contact',
+             f'lost {_fmt(100.0 * c.contact_loss, digits=2)} % of it',
+             f'lift-off peak {_fmt(c.liftoff_peak)} N']
+    if c.friction_coefficient is not None:
+        parts.append(f'friction mu {_fmt(c.friction_coefficient, digits=2)}')
+    parts.append(f'largest force {_fmt(c.max_force)} N')
+    return ', '.join(parts)
+
+
+def contact_table(results, markdown=False):
+    """The contact metrics of the controllers that had some, as a table ('' if none)."""
+    head = ['controller', 'set [N]', 'touchdown peak [N]', 'overshoot [%]', 'settling [s]',
+            'RMS err [N]', 'contact lost [%]', 'friction mu', 'lift-off peak [N]',
+            'max [N]']
+    rows = []
+    for r in results:
+        c = r.contact
+        if c is None:
+            continue
+        lost = None if c.contact_loss is None else 100.0 * c.contact_loss
+        rows.append([r.controller, _fmt(c.set_force), _fmt(c.touchdown_peak),
+                     _fmt(c.overshoot, digits=2), _fmt(c.settling_time), _fmt(c.rms_error),
+                     _fmt(lost, digits=2), _fmt(c.friction_coefficient, digits=2),
+                     _fmt(c.liftoff_peak), _fmt(c.max_force)])
+    if not rows:
+        return ''
+    if markdown:
+        lines = ['| ' + ' | '.join(head) + ' |', '|' + '|'.join('---' for _ in head) + '|']
+        return '\n'.join(lines + ['| ' + ' | '.join(row) + ' |' for row in rows]) + '\n'
+    widths = [max(len(x) for x in col) for col in zip(head, *rows)]
+    line = '  '.join(h.ljust(w) for h, w in zip(head, widths))
+    out = [line, '-' * len(line)]
+    out += ['  '.join(x.ljust(w) for x, w in zip(row, widths)) for row in rows]
+    return '\n'.join(out) + '\n'

@@ -1,6 +1,7 @@
 """Process environment for anything that touches ROS: localhost-only DDS by default."""
 
 import os
+import sys
 
 from robot_control_py import names
 
@@ -43,3 +44,67 @@ def try_shutdown(context=None):
     except Exception:                               # noqa: B902 - RCLError is private
         if rclpy.ok(context=context):
             raise
+
+
+def run(factory, args=None, name=None, executor=None):
+    """The ``main()`` of every node executable: one exit convention.
+
+    Applies the network default (localhost-only unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is
+    set), initialises rclpy, builds the node and spins it until SIGINT or SIGTERM.
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory() -> rclpy.node.Node`` (a node class).
+    args : list of str, optional
+        Command line (default ``sys.argv``).
+    name : str, optional
+        Label of the one-line error (default: the factory's name).
+    executor : callable, optional
+        ``executor() -> rclpy.executors.Executor`` (default SingleThreadedExecutor).
+
+    Returns
+    -------
+    int
+        0 on a normal exit, SIGINT or SIGTERM; 1 when the node could not start: a bad command
+        line or a refused start-up parameter, reported in one line on stderr, no traceback;
+        else the node's ``exit_code`` attribute when it shut itself down for a reason.
+    """
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    label = name or getattr(factory, '__name__', 'node')
+    apply_localhost_only()
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:          # RCLError, UnknownROSArgsError: bad --ros-args
+        print(f'[{label}] bad command line: {exc}', file=sys.stderr, flush=True)
+        return 1
+    node = None
+    try:
+        # The executor first: a signal that lands once the node is on the graph then finds
+        # it whole (one built on a shut-down context fails half-made and rclpy prints that).
+        spinner = (executor or SingleThreadedExecutor)()
+        try:
+            node = factory()
+        except (ValueError, TypeError, ParameterException) as exc:
+            print(f'[{label}] cannot start: {exc}', file=sys.stderr, flush=True)
+            return 1
+        spinner.add_node(node)
+        spinner.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:                                # noqa: B902
+        # SIGINT shuts the context down under a spinning executor; rclpy then sometimes
+        # raises RCLError ('context is not valid') instead: a normal exit, not a crash.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:                        # noqa: B902 - the context is gone
+                if rclpy.ok():
+                    raise
+        try_shutdown()
+    return getattr(node, 'exit_code', 0)

@@ -2,8 +2,11 @@
 # while pressing down with 10 N. Natural constraints: no motion along the table
 # normal z; artificial constraints: force fz, motion in x, y and the rotations.
 # The wrench is what the end effector applies to the table, so pressing down is
-# fz = -10 N. Force-controlled segments keep their z set-point on the surface,
-# so that z hands back to motion control without a jump.
+# fz = -10 N. The approach ends 5 mm above the table (the contact sphere's bottom
+# at 0.305 m); run it with the contact transitions of robot_control_py.laws.contact,
+# which touch down at a bounded speed, ramp the force in and out, and hand z back
+# to motion control at the measured position (the z set-point of the force-
+# controlled segments, 0.30 m, is the TCP 1 cm inside the table: unused along z).
 name: chalkboard
 description: Approach, press with 10 N, draw 0.22 m on the table, release, lift.
 robot: panda
@@ -13,9 +16,10 @@ start: home
 environment:
   surface: table
   surface_offset: 0.30
+  surface_friction: 0.3             # chalk on a board: 0.3-0.5
 segments:
   - profile: line                 # approach, motion on every axis
-    position: [0.40, -0.10, 0.33]
+    position: [0.40, -0.10, 0.315]
     rpy: [3.14159265, 0.0, 0.0]
     duration: 3.0
   - profile: line                 # z to force control, ramp the force in

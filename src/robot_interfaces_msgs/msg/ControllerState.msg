@@ -17,4 +17,6 @@ float64 error_max
 float64 saturation_fraction # fraction of cycles with a command at an effort limit
 float64 loop_rate           # achieved control rate, Hz
 uint64 cycles
-uint64 rejected_inputs      # references rejected (wrong size, non-finite)
+uint64 rejected_inputs      # inputs rejected (wrong size, non-finite, beyond the robot's limits)
+string last_rejection       # the reason of the last rejected input ('' = none)
+bool protective_stop        # the sim is in a protective stop (it applies no command)

@@ -7,6 +7,13 @@ bool paused
 bool lockstep
 bool holding                    # watchdog safe hold (gravity compensation + damping)
 bool diverged                   # stopped after a divergence; call reset
+bool protective_stop            # latched: the sim brakes and holds, applies no command until /sim/recover or /sim/reset
+string stop_reason              # why: the joint (or EE, contact), the value, the limit, the active controller
+uint64 protective_stops         # stops since start-up
+uint64 activation               # switch counter: +1 at every change of the active controller
+string sim_id                   # different for every sim start (a restarted sim has a new one)
+uint64 resets                   # /sim/reset calls that reset the sim since start-up
+float64 last_reset_time         # stamp of the first state after the latest reset, s of sim time (0: none)
 string message
 float64 sim_time
 float64 target_rate             # Hz

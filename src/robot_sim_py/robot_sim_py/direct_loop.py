@@ -18,7 +18,9 @@ samples the sensors and holds its output until the next sample):
 
 1. read the measured state ``x_k = (t_k, q_k, dq_k)`` (and, when the law uses it, the
    force-torque reading ``F_k``, world-aligned at the EE point, ``SimCore.wrench_world``);
-2. evaluate the reference at ``t_k`` and the law, ``u_k = law.update(t_k, x_k, r_k, F_k)``;
+2. evaluate the reference at ``t_k`` and the law, ``u_k = law.update(t_k, x_k, r_k, F_k)``,
+   through the controllers' own ``robot_control_py.cycle.ControlCycle`` (the same hand-over
+   and output checks as the nodes);
 3. apply ``u_k`` over ``[t_k, t_k+1]`` (zero-order hold; the sim saturates it at the
    effort limits, or runs its velocity servo in velocity mode) and step.
 
@@ -44,7 +46,9 @@ from typing import Any, Optional
 import numpy as np
 import pinocchio as pin
 
+from robot_control_py.cycle import ControlCycle
 from robot_control_py.laws.base import JointReference, TaskReference
+from robot_control_py.spatial import pose_vector, so3_error
 from robot_sim_py.sim_core import SimDiverged
 
 #: Values of ``DirectResult.stopped``.
@@ -55,43 +59,10 @@ PAUSED = 'paused'
 
 
 def needs_wrench(law):
-    """Whether ``law.update`` uses the measured wrench (so the loop must measure it).
-
-    A law may say so itself with a boolean attribute ``uses_wrench``. Otherwise the force and
-    impedance laws that need the force-torque reading (``ForceControl``,
-    ``HybridMotionForce``, ``CartesianImpedance``) and any law with ``wrench_feedforward``
-    switched on use it; the joint-space laws do not.
-
-    Parameters
-    ----------
-    law : robot_control_py.laws.base.ControlLaw
-
-    Returns
-    -------
-    bool
-    """
-    flag = getattr(law, 'uses_wrench', None)
-    if flag is not None:
-        return bool(flag)
-    if getattr(law, 'wrench_feedforward', False):
-        return True
-    return isinstance(law, _wrench_laws())
-
-
-_WRENCH_LAWS = None
-
-
-def _wrench_laws():
-    """The law classes that need the measured wrench (imported once)."""
-    global _WRENCH_LAWS
-    if _WRENCH_LAWS is None:
-        try:
-            from robot_control_py.laws.force import ForceControl, HybridMotionForce
-            from robot_control_py.laws.impedance import CartesianImpedance
-            _WRENCH_LAWS = (ForceControl, HybridMotionForce, CartesianImpedance)
-        except ImportError:       # the task-space laws are not installed
-            _WRENCH_LAWS = ()
-    return _WRENCH_LAWS
+    """Whether ``law.update`` uses the measured wrench (``law.uses_wrench``), so the loop
+    must measure it: the force and impedance laws that need the force-torque reading, and any
+    law with ``wrench_feedforward`` switched on."""
+    return bool(getattr(law, 'uses_wrench', False))
 
 
 def _reference_row(ref):
@@ -99,10 +70,7 @@ def _reference_row(ref):
     if isinstance(ref, JointReference):
         return np.asarray(ref.q, dtype=float)
     if isinstance(ref, TaskReference):
-        out = np.empty(6)
-        out[:3] = ref.position
-        out[3:] = pin.log3(np.asarray(ref.rotation, dtype=float))
-        return out
+        return pose_vector(ref.position, ref.rotation)
     raise TypeError(f'reference must be a JointReference or a TaskReference (or a callable '
                     f'returning one), got {type(ref).__name__}')
 
@@ -137,7 +105,7 @@ class DirectResult:
     wall_time : float
         Wall-clock duration of the loop, s.
     law_seconds, sim_seconds : float
-        Wall-clock time spent in ``law.update`` and in ``sim.step``, s.
+        Wall-clock time spent in the control cycle (``law.update``) and in ``sim.step``, s.
     stopped : str
         '' (ran the whole duration), 'on_step' (the callback ended it), 'diverged' or
         'paused'.
@@ -216,7 +184,7 @@ class DirectResult:
     def task_error(self, robot):
         """Task error ``[p_d - p; log(R_d R^T)]``, shape (N + 1, 6), m and rad, world frame.
 
-        The error of ``robot_control_py.laws.kinematics.pose_error`` (and of the controllers'
+        The error of ``robot_control_py.spatial.pose_error`` (and of the controllers'
         ControllerState) for task references.
         """
         self._need('task')
@@ -224,7 +192,7 @@ class DirectResult:
         out = np.empty((len(self.t), 6))
         out[:, :3] = self.reference[:, :3] - p
         for k in range(len(self.t)):
-            out[k, 3:] = pin.log3(self.reference_rotation[k] @ R[k].T)
+            out[k, 3:] = so3_error(self.reference_rotation[k], R[k])
         return out
 
     def _need(self, kind):
@@ -258,15 +226,16 @@ def run(sim, law, reference, duration, record=True, on_step=None, *, q0=None, dq
     q0, dq0 : array_like, shape (n,), optional
         First reset the sim to ``q0`` (default: its current positions) with velocities
         ``dq0`` (default 0) and its clock to 0 (so that runs from the same initial state are
-        bit-identical); without either, the run continues from the sim's current state.
+        bit-identical); a push applied before goes on for the rest of its duration. Without
+        either, the run continues from the sim's current state.
     substeps : int
         MuJoCo steps per control period (>= 1).
     wrench : {'auto', True, False}
         Measure the wrench and pass it to the law: 'auto' does so for the laws that use
         it (``needs_wrench``); measuring costs about as much as a joint PID update.
     reset_law : bool
-        Call ``law.reset(state)`` at the start (the bumpless start of a controller
-        activation).
+        Start with a hand-over (``ControlCycle.activate``: ``law.reset(state)``, the bumpless
+        start of a controller activation).
 
     Returns
     -------
@@ -305,10 +274,12 @@ def run(sim, law, reference, duration, record=True, on_step=None, *, q0=None, dq
                          f'({period} s)')
     measure = needs_wrench(law) if wrench == 'auto' else bool(wrench)
     if q0 is not None or dq0 is not None:
-        sim.reset(sim.state().q if q0 is None else q0, dq0)
+        sim.reset(sim.state().q if q0 is None else q0, dq0, keep_push=True)
     state = sim.state()
+    # The rules of the controller nodes, without ROS; the loop records its own arrays.
+    cycle = ControlCycle(law, sim.robot, measure=False)
     if reset_law:
-        law.reset(state)
+        cycle.activate()
     dynamic = callable(reference)
     ref = reference(state.t) if dynamic else reference
     row = _reference_row(ref)
@@ -333,7 +304,7 @@ def run(sim, law, reference, duration, record=True, on_step=None, *, q0=None, dq
                 FD[:] = ref.wrench
                 RD[:] = ref.rotation
 
-    step = sim.step
+    step, control = sim.step, cycle.step
     clock = time.perf_counter
     law_s = sim_s = 0.0
     k, last = 0, steps
@@ -355,7 +326,10 @@ def run(sim, law, reference, duration, record=True, on_step=None, *, q0=None, dq
         if k == last:
             break
         c0 = clock()
-        u = law.update(state.t, state, ref, w)
+        if measure:
+            cycle.set_wrench(w, state.t)
+        cycle.offer(ref)
+        u = control(state).law_output
         c1 = clock()
         if on_step is not None and on_step(k, state, u):
             # This period still runs; its end state is the last sample.

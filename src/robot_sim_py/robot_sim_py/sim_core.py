@@ -39,12 +39,30 @@ What the sim models, and where it comes from:
   in a static press). Optional imperfections (seed 002, 11.1: force signals are noisy and
   need filtering): Gaussian noise, a constant bias and a first-order low-pass filter,
   ``measured = LPF(F + noise) + bias``, sampled once per ``step`` call.
+* Protective stop (``robot_sim_py.safety``): every period the command is checked against
+  the joint range, the joint and EE speed limits one period ahead with the exact model, and
+  the measured state against the same limits and the contact force limit. A violation
+  latches ``stop``: the arm brakes (``g(q) - kd_stop dq``, ``kd_stop = stop_bandwidth
+  M_jj(home)``, saturated) and no command is applied until ``recover`` (at rest) or
+  ``reset``.
+* Contact (docs/sim.md, contact model): the end effector's contact sphere against a rigid
+  surface (a table, a wall or a tilted plane). MuJoCo resolves the normal contact, a
+  critically damped mass-spring in the contact's apparent mass with time constant
+  ``contact_timeconst``; Coulomb friction ``surface_friction`` is applied here, at the contact
+  point, every MuJoCo step: the tangential force that stops the contact point within the step
+  if it lies inside the friction cone (stick), else the cone's edge ``mu f_n`` (slip), with
+  the normal force of the same step. (MuJoCo's own convex friction makes a sliding contact
+  separate at about ``mu |v_t|``, so a tool pressed with 10 N hops off the surface.)
+  ``contact()`` gives the exact contact force of the last step and its peak over the last
+  ``step`` call's substeps.
 * Divergence: a non-finite or huge (> 1e10) state or a MuJoCo bad-state warning stops the
   sim; the state stays frozen at the last good sample until ``reset``.
 """
 
 import collections
+from dataclasses import dataclass
 import math
+from typing import Optional
 
 import mujoco
 import numpy as np
@@ -52,7 +70,10 @@ import pinocchio as pin
 
 from robot_control_py import names
 from robot_control_py.laws.base import RobotState
-from robot_control_py.model import build_mujoco, Dynamics, load_robot
+from robot_control_py.model import (build_mujoco, CONTACT_DAMPRATIO, Dynamics, load_robot,
+                                    surface_plane)
+from robot_control_py.spatial import cross, transform_wrench
+from robot_sim_py.safety import SafetyLimits, SafetyMonitor
 
 #: MuJoCo's own bound on a sane state value (mjMAXVAL).
 MAX_VALUE = 1e10
@@ -82,36 +103,40 @@ class SimDiverged(RuntimeError):
     """The simulation produced a non-finite or huge state; call ``SimCore.reset``."""
 
 
-def transform_wrench(wrench, rotation, from_point, to_point):
-    """Re-express a wrench ``[f; m]`` in another frame and about another point.
+@dataclass(frozen=True)
+class ContactForce:
+    """The exact contact force between the end effector and the surface.
 
-    Parameters
+    Forces are those the end effector applies to the surface (the sign of ``F_tip``): pressing
+    down on a table is ``force = [0, 0, -f_n]``.
+
+    Attributes
     ----------
-    wrench : array_like, shape (6,)
-        ``[f; m]`` in frame A, moment about ``from_point``; N, N m.
-    rotation : array_like, shape (3, 3)
-        Rotation from frame A to frame B (columns: A's axes in B).
-    from_point, to_point : array_like, shape (3,)
-        Reference points of the moment, in frame B, m.
-
-    Returns
-    -------
-    ndarray, shape (6,)
-        ``[R f; R m + (from_point - to_point) x R f]`` in frame B.
+    normal : float
+        Normal force ``f_n >= 0`` of the last MuJoCo step, N (0 out of contact).
+    friction : ndarray, shape (3,)
+        Tangential (friction) force of the last step, N, world frame.
+    force : ndarray, shape (3,)
+        ``-f_n n + friction`` (``n``: the surface normal), N, world frame.
+    point : ndarray, shape (3,) or None
+        Contact point, world frame, m (None out of contact).
+    peak_normal : float
+        Largest ``f_n`` over the MuJoCo steps of the last ``SimCore.step`` call, N.
+    peak_force : float
+        Largest ``|force|`` over those steps, N.
     """
-    w = np.asarray(wrench, dtype=float)
-    R = np.asarray(rotation, dtype=float)
-    f = R @ w[:3]
-    out = np.empty(6)
-    out[:3] = f
-    out[3:] = R @ w[3:] + _cross(np.asarray(from_point) - np.asarray(to_point), f)
-    return out
 
+    normal: float
+    friction: np.ndarray
+    force: np.ndarray
+    point: Optional[np.ndarray]
+    peak_normal: float
+    peak_force: float
 
-def _cross(a, b):
-    """3-vector cross product (np.cross is slow for one pair)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    @property
+    def in_contact(self):
+        """True when the last step had a positive normal force."""
+        return self.normal > 0.0
 
 
 class SimCore:
@@ -123,12 +148,30 @@ class SimCore:
         One of ``robot_control_py.model.robot_names()``.
     timestep : float
         MuJoCo time step, s. A control period is ``substeps * timestep``.
-    surface : {'none', 'table', 'wall'}
-        Rigid contact surface (see ``robot_control_py.model.build_mujoco_spec``).
+    surface : {'none', 'table', 'wall', 'plane'}
+        Rigid contact surface (see ``robot_control_py.model.surface_plane``): the table
+        z = offset, the wall x = offset (normal -x), or the plane ``n . x = offset`` of normal
+        ``surface_normal``.
     surface_offset : float
-        Table height (z) or wall position (x), m, world frame.
+        Table height (z), wall position (x) or the plane's offset along its normal, m, world
+        frame.
     surface_friction : float
-        Coulomb friction coefficient of the surface (0 = frictionless).
+        Coulomb friction coefficient mu of the surface, >= 0 (0 = frictionless; chalk on a
+        board is about 0.3-0.5).
+    surface_normal : array_like, shape (3,), optional
+        Normal of the 'plane' surface, world frame, any non-zero length, pointing out of the
+        surface towards the robot; default ``[0, 0, 1]``. Ignored for the other surfaces.
+    contact_timeconst : float, optional
+        Time constant of the normal contact (MuJoCo ``solref[0]``), s, >= ``2 * timestep``;
+        default ``max(0.005, 2 * timestep)``. With the default impedance
+        (``robot_control_py.model.CONTACT_SOLIMP``) the contact stiffens with load: on the
+        panda 2 N press the sphere 0.024 mm in and 10 N 0.068 mm (about 1.5e5 N/m).
+    contact_dampratio : float
+        Damping ratio of the normal contact (> 0; 1 = critical, no bounce).
+    friction_model : {'coulomb', 'mujoco'}
+        'coulomb' (default): Coulomb friction applied by the sim every MuJoCo step (see the
+        module docstring); 'mujoco': MuJoCo's own pyramidal friction cone (hops while
+        sliding; kept to show why).
     command_mode : {'effort', 'velocity'}
         What ``step`` commands are: joint torques (N m) or joint velocities (rad/s).
     velocity_bandwidth : float
@@ -145,6 +188,13 @@ class SimCore:
         Seed of the sensor-noise generator (runs with the same seed are identical).
     initial_positions : array_like, shape (n,), optional
         Start configuration, rad; default: the robot's home.
+    safety : dict or False, optional
+        Overrides of the protective stop's ``SafetyLimits`` (``lower``, ``upper``,
+        ``velocity``, ``max_ee_speed``, ``max_contact_force``, ``position_margin``, ...).
+        False: no protective stop, the bare plant (physics tests only; the ``sim`` node
+        always has it).
+    stop_bandwidth : float
+        Damping rate of the protective stop's brake, rad/s.
 
     Attributes
     ----------
@@ -169,16 +219,26 @@ class SimCore:
         ``step`` does nothing while paused unless ``force=True``.
     steps : int
         MuJoCo steps since construction.
+    surface_normal : ndarray, shape (3,) or None
+        Unit normal of the surface, world frame, pointing towards the robot (None: no
+        surface).
+    surface_point : ndarray, shape (3,) or None
+        The surface's point nearest the world origin, m.
+    surface_friction : float
+        mu.
     """
 
     def __init__(self, robot='panda', timestep=0.001, surface='none', surface_offset=0.0,
                  surface_friction=0.0, command_mode=names.EFFORT, velocity_bandwidth=20.0,
                  hold_bandwidth=20.0, wrench_noise_std=0.0, wrench_bias=None,
-                 wrench_filter_cutoff=0.0, seed=0, initial_positions=None):
+                 wrench_filter_cutoff=0.0, seed=0, initial_positions=None, safety=None,
+                 stop_bandwidth=100.0, *, surface_normal=None, contact_timeconst=None,
+                 contact_dampratio=CONTACT_DAMPRATIO, friction_model='coulomb'):
         if not (math.isfinite(timestep) and 1e-5 <= timestep <= 0.01):
             raise ValueError(f'timestep must be in [1e-5, 0.01] s, got {timestep}')
         for label, value in (('velocity_bandwidth', velocity_bandwidth),
-                             ('hold_bandwidth', hold_bandwidth)):
+                             ('hold_bandwidth', hold_bandwidth),
+                             ('stop_bandwidth', stop_bandwidth)):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{label} must be a positive number, got {value}')
         if not (math.isfinite(surface_friction) and surface_friction >= 0.0):
@@ -187,9 +247,15 @@ class SimCore:
             raise ValueError(f'surface_offset must be finite, got {surface_offset}')
         _install_warning_handler()
         self.robot = load_robot(robot)
+        self.surface_normal, self.surface_point = surface_plane(surface, surface_offset,
+                                                                surface_normal)
         self.model = build_mujoco(self.robot, timestep=timestep, surface=surface,
                                   surface_offset=surface_offset,
-                                  surface_friction=surface_friction)
+                                  surface_friction=surface_friction,
+                                  surface_normal=surface_normal,
+                                  contact_timeconst=contact_timeconst,
+                                  contact_dampratio=contact_dampratio,
+                                  friction_model=friction_model)
         m = self.model
         # A bad state stops the sim (we report it) instead of MuJoCo's silent reset.
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
@@ -212,6 +278,11 @@ class SimCore:
         self.velocity_bandwidth = float(velocity_bandwidth)
         self.kv = 2.0 * math.pi * velocity_bandwidth * M_home
         self.kd_hold = hold_bandwidth * M_home
+        self.kd_stop = stop_bandwidth * M_home
+        self.safety = None if safety is False else SafetyMonitor(
+            self.robot, SafetyLimits.from_robot(self.robot, **(safety or {})))
+        self.stop = None
+        self.stops = 0
         self._b = self.robot.damping.copy()
         self._limit = self.robot.effort_limit.copy()
         self._vlimit = self.robot.velocity_limit.copy()
@@ -220,6 +291,7 @@ class SimCore:
         self._ft_site = m.site(names.FT_SITE).id
         self._ee_site = m.site(names.EE_SITE).id
         self._warn_ids = np.array([int(getattr(mujoco.mjtWarning, w)) for w in _BAD_WARNINGS])
+        self._setup_contact(float(surface_friction), friction_model)
         self._bias_mode = None
         self.set_command_mode(command_mode)
         self.configure_sensor(wrench_noise_std, wrench_bias, wrench_filter_cutoff, seed)
@@ -275,7 +347,7 @@ class SimCore:
         return a
 
     # ------------------------------------------------------------------- state access
-    def reset(self, q=None, dq=None, keep_time=False, time=None):
+    def reset(self, q=None, dq=None, keep_time=False, time=None, keep_push=False):
         """Put the robot at rest (or moving with ``dq``) at ``q`` and clear every fault.
 
         Parameters
@@ -288,6 +360,8 @@ class SimCore:
             Keep the sim clock running on (the node's /clock must not jump back).
         time : float, optional
             Set the sim clock to this time, s (overrides ``keep_time``).
+        keep_push : bool
+            Keep an ``apply_wrench`` push for the rest of its duration (else it ends).
 
         Raises
         ------
@@ -309,12 +383,16 @@ class SimCore:
             d.time = t
         d.qpos[:] = q
         d.qvel[:] = dq
-        self._push = None
+        push, self._push = self._push if keep_push else None, None
+        if push is not None:
+            bid, w, t_end, at_ee = push
+            self._push = (bid, w, d.time + (t_end - t), at_ee)
         self._apply_bias_mode('effort')
         MUJOCO_WARNINGS.clear()
         mujoco.mj_forward(m, d)
         self.diverged = False
         self.message = ''
+        self.stop = None
         self.holding = False
         self.saturated = np.zeros(self.n, dtype=bool)
         self._warn_counts = self._warnings()
@@ -322,6 +400,10 @@ class SimCore:
         self._record()
         self._wrench = None
         self._sample_sensor()
+        self._friction_force[:] = 0.0
+        self._peak_normal = self._peak_force = 0.0
+        if self._surface_geom >= 0:
+            self._read_contact()
 
     def resolve_configuration(self, q):
         """Return joint positions for ``q`` ('home', '', 'zero', None or an array).
@@ -415,7 +497,7 @@ class SimCore:
         c = d.subtree_com[self._tool_root]
         p = d.site_xpos[self._ft_site]
         f = -ext[3:]
-        m = -(ext[:3] + _cross(c - p, ext[3:]))
+        m = -(ext[:3] + cross(c - p, ext[3:]))
         R = d.site_xmat[self._ft_site].reshape(3, 3)
         out = np.empty(6)
         out[:3] = R.T @ f
@@ -469,6 +551,8 @@ class SimCore:
             m.actuator_biasprm[:, 2] = -self.kv
         elif kind == 'hold':
             m.actuator_biasprm[:, 2] = -self.kd_hold
+        elif kind == 'stop':
+            m.actuator_biasprm[:, 2] = -self.kd_stop
         else:
             m.actuator_biasprm[:, 2] = 0.0
         self._bias_mode = kind
@@ -506,8 +590,16 @@ class SimCore:
             return False
         m, d = self.model, self.data
         limit = self._limit
+        if command is not None and self.stop is None and self.safety is not None:
+            self._trip(self.safety.check_command(
+                self._q, self._dq, self.command_torque(command), substeps * self.period,
+                self._t, speed=self.command_mode != names.VELOCITY))
+        if self.stop is not None:
+            command = None                  # latched: brake, apply nothing
         velocity = command is not None and self.command_mode == names.VELOCITY
-        if command is None:
+        if self.stop is not None:
+            self._apply_bias_mode('stop')
+        elif command is None:
             self._apply_bias_mode('hold')
         elif velocity:
             self._apply_bias_mode('velocity')
@@ -516,6 +608,7 @@ class SimCore:
         else:
             self._apply_bias_mode('effort')
             d.ctrl[:] = np.clip(command, -limit, limit)
+        self._peak_normal = self._peak_force = 0.0
         for _ in range(int(substeps)):
             if command is None:
                 # ctrl + bias: g(q) - kd dq, gravity from the exact model.
@@ -526,8 +619,13 @@ class SimCore:
                                                           d.qpos) + servo
             if self._push is not None:
                 self._update_push()
-            mujoco.mj_step(m, d)
+            if self._coulomb:
+                self._step_with_friction()
+            else:
+                mujoco.mj_step(m, d)
             self.steps += 1
+            if self._surface_geom >= 0:
+                self._read_contact()
             s = d.qpos.sum() + d.qvel.sum() + d.qacc.sum()
             if not (-MAX_VALUE < s < MAX_VALUE):
                 self._diverge('non-finite or huge state (|x| > 1e10)')
@@ -535,6 +633,9 @@ class SimCore:
                 self._check_warnings()
         self.holding = command is None
         self._record()
+        if self.stop is None and self.safety is not None:
+            self._trip(self.safety.check_state(self._q, self._dq, self.peak_contact_force(),
+                                               self._t))
         f = self._tau
         self.saturated = np.abs(f) >= limit * (1.0 - 1e-12)
         if self._noisy or self._cutoff > 0.0:
@@ -542,6 +643,52 @@ class SimCore:
         else:
             self._wrench = None
         return True
+
+    def command_torque(self, command):
+        """Joint torque a command would produce now, shape (n,), N m (before saturation).
+
+        Effort: the command itself. Velocity: the drive's servo ``g(q) + b dq_cmd + kv (dq_cmd -
+        dq)`` with ``dq_cmd`` clipped at the velocity limits.
+        """
+        if self.command_mode != names.VELOCITY:
+            return np.asarray(command, dtype=float)
+        dq_cmd = np.clip(command, -self._vlimit, self._vlimit)
+        return self.dyn.gravity(self._q) + (self._b + self.kv) * dq_cmd - self.kv * self._dq
+
+    def _trip(self, violation):
+        """Latch the protective stop for ``violation`` (None: nothing to do)."""
+        if violation is not None and self.stop is None:
+            self.stop = violation
+            self.stops += 1
+
+    @property
+    def stopped(self):
+        """True while the protective stop is latched (or the sim diverged)."""
+        return self.stop is not None or self.diverged
+
+    def recover(self):
+        """Clear a latched protective stop once the arm is at rest.
+
+        Returns
+        -------
+        str
+            What was cleared ('' when no stop was latched).
+
+        Raises
+        ------
+        ValueError
+            The sim diverged (``reset`` it), or the arm still moves (wait for the brake).
+        """
+        if self.diverged:
+            raise ValueError(f'{self.message}: only /sim/reset recovers from a divergence')
+        if self.stop is None:
+            return ''
+        if not self.safety.at_rest(self._dq):
+            j = int(np.argmax(np.abs(self._dq) / self.safety.limits.velocity))
+            raise ValueError(f'still braking: {self.joint_names[j]} moves at '
+                             f'{self._dq[j]:.3f} rad/s; recover once the arm is at rest')
+        text, self.stop = self.stop.text(), None
+        return text
 
     def _warnings(self):
         return self.data.warning.number[self._warn_ids].tolist()
@@ -555,11 +702,151 @@ class SimCore:
 
     def _diverge(self, why):
         self.diverged = True
+        self.stops += self.stop is None
         if MUJOCO_WARNINGS:
             why += f' (MuJoCo: {MUJOCO_WARNINGS[-1]})'
             MUJOCO_WARNINGS.clear()
         self.message = f'simulation diverged at t = {self._t:.4f} s: {why}; call reset'
         raise SimDiverged(self.message)
+
+    # ----------------------------------------------------------------------- contact
+    def _setup_contact(self, mu, friction_model):
+        m = self.model
+        self.surface_friction = mu
+        self._ee_geom = m.geom(names.EE_GEOM).id
+        self._surface_geom = (m.geom(names.SURFACE_GEOM).id if self.surface_normal is not None
+                              else -1)
+        self._coulomb = self._surface_geom >= 0 and mu > 0.0 and friction_model == 'coulomb'
+        self._friction_force = np.zeros(3)      # on the tool, world frame, N
+        self._contact = None
+        self._peak_normal = self._peak_force = 0.0
+        if self._surface_geom >= 0:
+            n = self.surface_normal
+            helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            t1 = np.cross(helper, n)
+            t1 /= np.linalg.norm(t1)
+            self._tangents = np.column_stack((t1, np.cross(n, t1)))       # (3, 2)
+        self._jacp = np.zeros((3, m.nv))
+        self._minv_jt = np.zeros((3, m.nv))
+        self._f6 = np.zeros(6)
+
+    def _surface_contacts(self):
+        """Indices of the active contacts between the EE sphere and the surface."""
+        d = self.data
+        pair = (self._ee_geom, self._surface_geom)
+        return [i for i in range(d.ncon)
+                if (d.contact[i].geom1, d.contact[i].geom2) in (pair, pair[::-1])
+                and d.contact[i].efc_address >= 0]
+
+    def _step_with_friction(self):
+        """One MuJoCo step with the Coulomb friction of the EE contact (see the module doc).
+
+        The friction-free accelerations of this step give the tangential force ``f`` that
+        brings the contact point's tangential velocity to zero by the end of the step,
+        ``v_t + dt (a_t + W f) = 0`` (``W``: the contact point's tangential mobility with the
+        normal contact answering, ``W_tt - W_tn W_nt / (W_nn + R)`` from ``J M^-1 J^T`` and
+        MuJoCo's regulariser ``R``); beyond the cone ``|f| <= mu f_n'`` (``f_n'`` the normal
+        force with the friction, ``f_n + c . f``) it slides: ``f = mu f_n' e`` along the
+        stick direction ``e``. It acts on the tool at the contact point, through
+        ``xfrc_applied``, so the force-torque sensor reads it.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_step1(m, d)
+        contacts = self._surface_contacts()
+        self._friction_force[:] = 0.0
+        if not contacts:
+            mujoco.mj_step2(m, d)
+            return
+        # The forward dynamics of this step without friction: accelerations, normal force.
+        mujoco.mj_fwdActuation(m, d)
+        mujoco.mj_fwdAcceleration(m, d)
+        mujoco.mj_fwdConstraint(m, d)
+        con = d.contact[contacts[0]]
+        fn = sum(float(d.efc_force[d.contact[i].efc_address]) for i in contacts)
+        if fn <= 0.0:
+            mujoco.mj_step2(m, d)
+            return
+        point = con.pos.copy()
+        J = self._jacp
+        mujoco.mj_jac(m, d, J, None, point, self._tool)
+        mujoco.mj_solveM(m, d, self._minv_jt, J)
+        W = J.dot(self._minv_jt.T)
+        n, T = self.surface_normal, self._tangents
+        WT, Wn = W.dot(T), W.dot(n)
+        w_tn = T.T.dot(Wn)
+        # MuJoCo's soft normal constraint answers a tangential force f with the normal force
+        # c . f, c = -w_tn / (W_nn + R) (R: its regulariser, efc_R), so the contact point's
+        # tangential mobility is the Schur complement W_tt - w_tn w_tn^T / (W_nn + R).
+        c = -w_tn / (n.dot(Wn) + float(d.efc_R[con.efc_address]))
+        W_eff = T.T.dot(WT) + np.outer(w_tn, c)
+        v_t = T.T.dot(J.dot(d.qvel))
+        a_t = T.T.dot(J.dot(d.qacc))
+        f = -np.linalg.solve(W_eff, v_t / m.opt.timestep + a_t)
+        size = math.hypot(f[0], f[1])
+        mu = self.surface_friction
+        if size > mu * (fn + c.dot(f)):
+            # Sliding: f = mu f_n' e along the stick direction e, f_n' = f_n + mu f_n' c.e.
+            # Near the Painlevé jam (mu c.e -> 1) the amplification is capped at 5.
+            e = f / size
+            f = mu * fn / max(1.0 - mu * c.dot(e), 0.2) * e
+        F = T.dot(f)
+        self._friction_force[:] = F
+        saved = d.xfrc_applied[self._tool].copy()
+        d.xfrc_applied[self._tool, :3] += F
+        d.xfrc_applied[self._tool, 3:] += cross(point - d.xipos[self._tool], F)
+        mujoco.mj_step2(m, d)
+        d.xfrc_applied[self._tool] = saved
+
+    def _read_contact(self):
+        """Record the contact force of the step just taken (and the peaks of this call)."""
+        m, d = self.model, self.data
+        contacts = self._surface_contacts()
+        n = self.surface_normal
+        fn, friction, point = 0.0, np.zeros(3), None
+        if contacts:
+            for i in contacts:
+                mujoco.mj_contactForce(m, d, i, self._f6)
+                fn += self._f6[0]
+                if d.contact[i].dim > 1:
+                    # The contact frame's rows are [normal; t1; t2] and the force is the one
+                    # on geom2; the tool's share is minus that when the tool is geom2.
+                    frame = d.contact[i].frame.reshape(3, 3)
+                    on_tool = frame[1:].T.dot(self._f6[1:3])
+                    if d.contact[i].geom2 != self._ee_geom:
+                        on_tool = -on_tool
+                    friction -= on_tool
+            if self._coulomb:
+                friction = -self._friction_force
+            point = d.contact[contacts[0]].pos.copy()
+        force = friction - fn * n
+        self._contact = (fn, friction, force, point)
+        self._peak_normal = max(self._peak_normal, fn)
+        self._peak_force = max(self._peak_force, float(np.linalg.norm(force)))
+
+    def contact(self):
+        """The exact contact force between the end effector and the surface.
+
+        Returns
+        -------
+        ContactForce
+            The normal and friction forces of the last MuJoCo step (the forces that acted
+            over it, applied by the EE to the surface, world frame) and their peaks over the
+            MuJoCo steps of the last ``step`` call. All zero without a surface.
+        """
+        if self._contact is None:
+            return ContactForce(0.0, np.zeros(3), np.zeros(3), None, 0.0, 0.0)
+        fn, friction, force, point = self._contact
+        return ContactForce(float(fn), friction.copy(), force.copy(),
+                            None if point is None else point.copy(),
+                            float(self._peak_normal), float(self._peak_force))
+
+    def peak_contact_force(self):
+        """Largest contact force magnitude ``|F|`` over the last ``step`` call's MuJoCo steps, N.
+
+        The measurement for a contact-force reflex (``max_contact_force``): the peak of the
+        exact force between the end effector and the surface over the last control period.
+        """
+        return float(self._peak_force)
 
     # ----------------------------------------------------------------- external pushes
     def apply_wrench(self, wrench, duration, body=''):
@@ -605,7 +892,7 @@ class SimCore:
         # xfrc_applied acts at the body's centre of mass: move the moment there.
         point = d.site_xpos[self._ee_site] if at_ee else d.xpos[bid]
         d.xfrc_applied[bid, :3] = w[:3]
-        d.xfrc_applied[bid, 3:] = w[3:] + _cross(point - d.xipos[bid], w[:3])
+        d.xfrc_applied[bid, 3:] = w[3:] + cross(point - d.xipos[bid], w[:3])
 
     @property
     def pushing(self):

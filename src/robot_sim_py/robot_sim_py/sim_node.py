@@ -13,39 +13,49 @@ after publishing state k it waits for a command from the active controller whose
 conventions are documented in ``docs/sim.md``.
 """
 
-from array import array
 import collections
 import math
+import os
+import secrets
 import threading
 import time
 
 import numpy as np
-import rclpy
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import String as StringMsg
 from std_srvs.srv import SetBool, Trigger
 
-from robot_control_py import names
+from robot_control_py import health, names
+from robot_control_py.conversions import (command_data, fill_joint_state, fill_wrench_stamped,
+                                          JointIndex, seconds_to_nanoseconds, set_stamp,
+                                          stamp_nanoseconds, wrench_vector)
+from robot_control_py.diagnostics import DiagnosticsPublisher
 from robot_control_py.model import robot_names
-from robot_control_py.ros_env import try_shutdown
+from robot_control_py.params import Bool, Float, FloatArray, Int, ParameterTable, String
+from robot_control_py.ros_env import run
 from robot_interfaces_msgs.msg import JointCommand, SimStatus
 from robot_interfaces_msgs.srv import ApplyWrench, ResetSim, SwitchController
 from robot_sim_py.sim_core import SimCore, SimDiverged
+from robot_sim_py.tf_publisher import RobotStatePublisher
 
 #: Lockstep: republish the current state when no command has answered it for this long (s).
 LOCKSTEP_REPUBLISH = 0.5
-#: Status period, s (and on every change).
+#: Period of the rate, real-time factor and latency windows of /sim/status, s.
 STATUS_PERIOD = 1.0
+#: /sim/status is also published at least this often (and on every change), s.
+STATUS_HEARTBEAT = 0.2
+#: The executable looks this long for another sim before it publishes anything, s (the
+#: discovery of a running one took 0.05-2.6 s here); one seen later still stops the newer.
+UNIQUE_CHECK = 3.0
+#: Period of the executor-thread housekeeping (command subscription, foreign publishers), s.
+HOUSEKEEPING_PERIOD = 0.1
 #: Recent states remembered to match command stamps (0.5 s at 1 kHz: a later answer is not
 #: timed), and latencies kept per status window.
 LATENCY_HISTORY = 512
@@ -53,21 +63,91 @@ MAX_LATENCIES = 100_000
 #: ``active_controller`` value that accepts commands from any sender (driving by hand).
 ANY_CONTROLLER = '*'
 
-#: Parameters that define the model or the loop: fixed after start-up.
-STRUCTURAL = ('robot', 'timestep', 'lockstep', 'surface', 'surface_offset',
-              'surface_friction', 'initial_positions', 'velocity_bandwidth',
-              'hold_bandwidth')
-
-
-def _fdesc(text, lo, hi, read_only=False):
-    return ParameterDescriptor(
-        description=text, read_only=read_only, type=ParameterType.PARAMETER_DOUBLE,
-        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
-
-
-def _desc(text, ptype, constraints='', read_only=False):
-    return ParameterDescriptor(description=text, type=ptype, read_only=read_only,
-                               additional_constraints=constraints)
+#: The sim's parameters (docs/sim.md). The read-only ones define the model or the loop.
+SPECS = (
+    String('robot', 'panda', 'robot model', choices=robot_names(), read_only=True),
+    Float('timestep', 0.001, 1e-5, 0.01, 'MuJoCo time step, s', read_only=True),
+    Float('state_rate', 1000.0, 1.0, 10000.0,
+          'control periods (= /joint_states messages) per second, Hz; 1/state_rate must be a '
+          'whole multiple of timestep'),
+    String('command_mode', names.EFFORT,
+           'what JointCommand.data is: effort (N m) or velocity (rad/s, inner servo)',
+           choices=names.COMMAND_MODES),
+    Float('command_timeout', 0.02, 0.001, 10.0,
+          'age of the last valid command that trips the safe hold, s: wall time since it '
+          'arrived, or sim time since the state it answers (real-time mode only; a stale '
+          'torque is not re-applied for longer)'),
+    Float('max_catch_up', 0.1, 0.0, 10.0,
+          'real time: after a stall, run the missed periods back to back while the sim is at '
+          'most this far behind wall time, s; further behind it skips them (an overrun)'),
+    Bool('lockstep', False,
+         'step only when a command for the current state arrives (deterministic)',
+         read_only=True),
+    String('surface', 'none', 'rigid contact surface', choices=names.SURFACES,
+           read_only=True),
+    Float('surface_offset', 0.0, -5.0, 5.0,
+          'table height z / wall position x / plane offset n . x, m (world)', read_only=True),
+    FloatArray('surface_normal', [0.0, 0.0, 1.0], -1.0, 1.0,
+               "plane: normal of the surface, world frame, pointing to the robot (any length)",
+               lengths=(3,), read_only=True),
+    Float('surface_friction', 0.0, 0.0, 10.0, 'Coulomb friction of the surface',
+          read_only=True),
+    FloatArray('wrench_noise_std', [0.0] * 6, 0.0, 1e6,
+               'F/T sensor Gaussian noise std [fx fy fz mx my mz], N and N m (1 or 6 values)',
+               lengths=(1, 6)),
+    FloatArray('wrench_bias', [0.0] * 6, -1e6, 1e6,
+               'F/T sensor offset [fx fy fz mx my mz], N and N m, sensor frame',
+               lengths=(6,)),
+    Float('wrench_filter_cutoff', 0.0, 0.0, 10000.0,
+          'F/T first-order low-pass cut-off, Hz (0 = off)'),
+    FloatArray('initial_positions', None, -1e3, 1e3,
+               'start configuration, rad, sim joint order ([] = home)', read_only=True),
+    Bool('publish_clock', True, 'publish sim time on /clock'),
+    Int('clock_divider', 1, 1, 1000, 'publish /clock every N control periods'),
+    String('active_controller', '',
+           "controller whose commands are applied; '' = none, '*' = any sender",
+           command=True),
+    Float('velocity_bandwidth', 20.0, 0.1, 1000.0, 'velocity-servo bandwidth, Hz',
+          read_only=True),
+    Float('hold_bandwidth', 20.0, 0.1, 1000.0, 'safe-hold damping rate, rad/s',
+          read_only=True),
+    # The protective stop (robot_sim_py.safety, docs/sim.md): limits can only be narrowed.
+    FloatArray('joint_lower_limits', None, -1e3, 1e3,
+               'protective stop: lower end of each joint range, rad, sim joint order ([] = '
+               'the URDF range; only narrower)', read_only=True),
+    FloatArray('joint_upper_limits', None, -1e3, 1e3,
+               'protective stop: upper end of each joint range, rad ([] = the URDF '
+               'range; only narrower)', read_only=True),
+    FloatArray('joint_velocity_limits', None, 0.0, 1e3,
+               'protective stop: joint speed limits, rad/s ([] = the URDF limits; only '
+               'lower)', read_only=True),
+    Float('position_margin', 0.0, 0.0, 0.5,
+          'protective stop: keep the predicted stopping point of every joint this far inside '
+          'its range, rad', read_only=True),
+    Float('max_ee_speed', 1.7, 0.01, 10.0,
+          'protective stop: linear speed limit of the end-effector point, m/s', read_only=True),
+    Float('max_contact_force', 150.0, 1.0, 10000.0,
+          'protective stop: largest contact force between the tool and the world, N',
+          read_only=True),
+    Float('stop_bandwidth', 100.0, 1.0, 1000.0,
+          "protective stop: damping rate of the brake, rad/s (kd_j = stop_bandwidth M_jj(home))",
+          read_only=True),
+    Float('stop_repeat_window', 10.0, 0.0, 3600.0,
+          'a second protective stop caused by the same controller within this many s of sim '
+          'time deactivates it (no recover/trip loops)'),
+    Float('max_command_ratio', 2.0, 1.0, 100.0,
+          'a command beyond this multiple of the effort (velocity) limit is malformed: '
+          'rejected and counted, not clipped'),
+    Float('max_push_force', 100.0, 0.0, 10000.0, '/sim/apply_wrench: largest force, N'),
+    Float('max_push_torque', 10.0, 0.0, 1000.0, '/sim/apply_wrench: largest torque, N m'),
+    Float('max_push_duration', 10.0, 0.0, 3600.0, '/sim/apply_wrench: longest push, s'),
+    Float('tf_rate', 100.0, 0.0, 10000.0,
+          "/tf messages per second of sim time (robot_state_publisher's publish_frequency), "
+          'from the measured state; 0 = no /tf (/tf_static and /robot_description are '
+          'published once at start-up either way)'),
+    Float('diagnostics_rate', 1.0, 0.0, 100.0,
+          '/diagnostics messages per second of wall time (also while paused); 0 = none'),
+)
 
 
 def substeps_for(timestep, state_rate):
@@ -97,11 +177,12 @@ def substeps_for(timestep, state_rate):
 
 class _Command:
     # origin_ns: sim time the command belongs to (the state it answers, else its arrival).
-    __slots__ = ('data', 'stamp_ns', 'received', 'origin_ns')
+    # max_age: the sim-time age beyond which it is not applied (the sender's delay tolerance).
+    __slots__ = ('data', 'stamp_ns', 'received', 'origin_ns', 'max_age')
 
-    def __init__(self, data, stamp_ns, received, origin_ns):
+    def __init__(self, data, stamp_ns, received, origin_ns, max_age=0.0):
         self.data, self.stamp_ns, self.received = data, stamp_ns, received
-        self.origin_ns = origin_ns
+        self.origin_ns, self.max_age = origin_ns, max_age
 
 
 class SimNode(Node):
@@ -113,6 +194,10 @@ class SimNode(Node):
         Default ``names.SIM_NODE``.
     start : bool
         Start the control-period thread at once (else call ``start()``).
+    unique_check : float
+        Before publishing anything, look this long (s, wall clock) for another sim on the
+        domain and refuse to start (ValueError naming it) if there is one. The executable
+        uses 1 s; 0 skips the look (a sim seen later still makes the newer one stop).
     **kwargs
         Passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ``cli_args``).
 
@@ -124,29 +209,36 @@ class SimNode(Node):
         Guards ``core`` and the publishers the loop uses.
     """
 
-    def __init__(self, node_name=names.SIM_NODE, *, start=True, **kwargs):
+    @classmethod
+    def parameter_specs(cls):
+        """Every parameter of the node, as declared (the parameter reference)."""
+        return SPECS
+
+    def __init__(self, node_name=names.SIM_NODE, *, start=True, unique_check=0.0, **kwargs):
         super().__init__(node_name, **kwargs)
+        self._refuse_beside_another_sim(unique_check)
         self.lock = threading.RLock()
         self._cond = threading.Condition(threading.Lock())
-        self._declare_parameters()
-        p = {name: self.get_parameter(name).value for name in self._param_names}
-        for name, choices in (('command_mode', names.COMMAND_MODES),
-                              ('surface', names.SURFACES), ('robot', robot_names())):
-            if p[name] not in choices:
-                raise ValueError(f"parameter {name} must be one of {', '.join(choices)}, "
-                                 f"got '{p[name]}'")
+        self.params = ParameterTable(self)
+        p = self.params.declare(SPECS)
         self._substeps = substeps_for(p['timestep'], p['state_rate'])
-        self._check_sensor_arrays(p['wrench_noise_std'], p['wrench_bias'])
+        noise = p['wrench_noise_std']
         self.core = SimCore(
             p['robot'], timestep=p['timestep'], surface=p['surface'],
             surface_offset=p['surface_offset'], surface_friction=p['surface_friction'],
+            surface_normal=p['surface_normal'] if p['surface'] == 'plane' else None,
             command_mode=p['command_mode'], velocity_bandwidth=p['velocity_bandwidth'],
-            hold_bandwidth=p['hold_bandwidth'], wrench_noise_std=p['wrench_noise_std'],
+            hold_bandwidth=p['hold_bandwidth'],
+            wrench_noise_std=noise if len(noise) == 6 else noise[0],
             wrench_bias=p['wrench_bias'], wrench_filter_cutoff=p['wrench_filter_cutoff'],
-            initial_positions=p['initial_positions'] or None)
+            initial_positions=p['initial_positions'] or None,
+            stop_bandwidth=p['stop_bandwidth'], safety={
+                'lower': p['joint_lower_limits'], 'upper': p['joint_upper_limits'],
+                'velocity': p['joint_velocity_limits'], 'max_ee_speed': p['max_ee_speed'],
+                'max_contact_force': p['max_contact_force'],
+                'position_margin': p['position_margin']})
         self._n = self.core.n
-        self._index = {name: i for i, name in enumerate(self.core.joint_names)}
-        self._order_cache = {}
+        self.index = JointIndex(self.core.joint_names, p['robot'])
         self._rate = float(p['state_rate'])
         self._lockstep = bool(p['lockstep'])
         self._last_step = time.monotonic()
@@ -154,17 +246,36 @@ class SimNode(Node):
         self._max_lag = float(p['max_catch_up'])
         self._publish_clock = bool(p['publish_clock'])
         self._clock_divider = int(p['clock_divider'])
+        self._command_ratio = float(p['max_command_ratio'])
+        self.conflict = ''            # another sim on this domain (then this one refuses)
+        self._destroyed = False
         self._mode = p['command_mode']
         self._active = p['active_controller']
+        self.sim_id = f'{time.time_ns():x}-{secrets.token_hex(3)}'
+        # Who may command (guarded by _cond): the activation counter, the token of a
+        # controller activated through the service (0: the by-hand path, /joint_commands).
+        self._activation = 0
+        self._token = 0
+        self._bound_node = ''         # node name of the activated controller
+        self._command_topic = names.JOINT_COMMANDS
+        self._command_sub = None
+        self._trips = {}              # controller -> sim time of its last protective stop
+        self._foreign = []            # the writers, when more than one publishes on the topic
+        self._stop_reported = False
+        self._stop_text = ''
+        self.resets = 0               # successful /sim/reset calls
+        self._reset_time = 0.0        # sim time of the state after the latest reset, s
         # Command state (guarded by _cond).
         self._pending = None          # latest valid command, not yet applied
         self._applied = None          # command being applied (zero-order hold)
         self._cmd_time = -math.inf    # monotonic time the applied command arrived
         self._cmd_origin = 0          # its sim time (ns), see _Command
+        self._cmd_max_age = 0.0       # its max_age, s (0 = command_timeout)
         self._stamp_ns = 0            # stamp of the last published state
         self.rejected_commands = 0
         self.ignored_commands = 0
         self.stale_commands = 0
+        self.watchdog_holds = 0
         self._last_rejection = ''
         # Latency of the commands (guarded by _cond): (stamp, monotonic publish time) of the
         # recent states, and this status window's latencies and in-time answers.
@@ -191,19 +302,22 @@ class SimNode(Node):
         self._thread = None
 
         qos = QoSProfile(depth=10)
+        loop = QoSProfile(depth=names.LOOP_HISTORY)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._js_pub = self.create_publisher(JointState, names.JOINT_STATES, qos)
-        self._wrench_pub = self.create_publisher(WrenchStamped, names.WRENCH, qos)
-        self._clock_pub = self.create_publisher(Clock, names.CLOCK, QoSProfile(depth=1))
-        self._status_pub = self.create_publisher(SimStatus, names.SIM_STATUS, qos)
-        self._active_pub = self.create_publisher(String, names.ACTIVE_CONTROLLER, latched)
-        self.create_subscription(JointCommand, names.JOINT_COMMANDS, self._on_command, qos)
+        self._js_pub = self.create_publisher(JointState, names.JOINT_STATES, loop)
+        self._wrench_pub = self.create_publisher(WrenchStamped, names.WRENCH, loop)
+        self._clock_pub = self.create_publisher(Clock, names.CLOCK, loop)
+        self._status_pub = self.create_publisher(SimStatus, names.SIM_STATUS, loop)
+        self.create_subscription(SimStatus, names.SIM_STATUS, self._on_other_status, qos)
+        self._active_pub = self.create_publisher(StringMsg, names.ACTIVE_CONTROLLER, latched)
+        self._bind_commands()
         self.create_service(SwitchController, names.SRV_ACTIVATE, self._on_activate)
+        self.create_service(Trigger, names.SRV_RECOVER, self._on_recover)
         self.create_service(SetBool, names.SRV_PAUSE, self._on_pause)
         self.create_service(Trigger, names.SRV_STEP, self._on_step)
         self.create_service(ResetSim, names.SRV_RESET, self._on_reset)
         self.create_service(ApplyWrench, names.SRV_APPLY_WRENCH, self._on_apply_wrench)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.params.install(validate=self._validate_parameters, commit=self._commit_parameters)
 
         # Preallocated messages: the loop only fills in numbers.
         self._js = JointState()
@@ -211,6 +325,16 @@ class SimNode(Node):
         self._ws = WrenchStamped()
         self._ws.header.frame_id = names.FT_FRAME
         self._clock_msg = Clock()
+        self._robot_state = RobotStatePublisher(self, self.core.robot, p['tf_rate'],
+                                                seconds_to_nanoseconds(self.core.t))
+        self._diagnostics = DiagnosticsPublisher(
+            self, p['diagnostics_rate'], self.health,
+            lambda now, before: health.sim_checks(now, before, self.get_name(),
+                                                  self.core.robot.name),
+            stamp=self._sim_stamp)
+        self._housekeeping = self.create_timer(
+            HOUSEKEEPING_PERIOD, self._on_housekeeping,
+            clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._publish_active()
         self.get_logger().info(
             f"{p['robot']}: {self._n} joints, {self._rate:g} Hz x {self._substeps} step(s) "
@@ -219,95 +343,55 @@ class SimNode(Node):
         if start:
             self.start()
 
+    def _refuse_beside_another_sim(self, wait):
+        """Raise ValueError naming the other sim if one publishes on this domain."""
+        if wait <= 0.0:
+            return
+        from rclpy.executors import SingleThreadedExecutor
+        heard = []
+        sub = self.create_subscription(SimStatus, names.SIM_STATUS, heard.append,
+                                       QoSProfile(depth=10))
+        ex = SingleThreadedExecutor(context=self.context)
+        ex.add_node(self)
+        deadline = time.monotonic() + wait
+        try:
+            while True:
+                others = {f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                          for topic in (names.SIM_STATUS, names.JOINT_STATES)
+                          for i in self.get_publishers_info_by_topic(topic)}
+                if others or heard:
+                    who = ', '.join(sorted(others)) or f'sim_id {heard[0].sim_id}'
+                    domain = os.environ.get('ROS_DOMAIN_ID', '0')
+                    raise ValueError(f'another sim runs on ROS_DOMAIN_ID {domain}: {who} '
+                                     f'publishes {names.SIM_STATUS}; stop it or use another '
+                                     'ROS_DOMAIN_ID')
+                if time.monotonic() >= deadline:
+                    return
+                ex.spin_once(timeout_sec=0.05)
+        finally:
+            ex.remove_node(self)
+            self.destroy_subscription(sub)
+
     # ------------------------------------------------------------------ parameters
-    def _declare_parameters(self):
-        S, B, INT, DA = (ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL,
-                         ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE_ARRAY)
-        decl = [
-            ('robot', 'panda', _desc('robot model (fixed at start-up)', S,
-                                     ' | '.join(robot_names()), read_only=True)),
-            ('timestep', 0.001, _fdesc('MuJoCo time step, s', 1e-5, 0.01)),
-            ('state_rate', 1000.0, _fdesc(
-                'control periods (= /joint_states messages) per second, Hz; '
-                '1/state_rate must be a whole multiple of timestep', 1.0, 10000.0)),
-            ('command_mode', names.EFFORT, _desc(
-                'what JointCommand.data is: effort (N m) or velocity (rad/s, inner servo)', S,
-                ' | '.join(names.COMMAND_MODES))),
-            ('command_timeout', 0.02, _fdesc(
-                'age of the last valid command that trips the safe hold, s: wall time '
-                'since it arrived, or sim time since the state it answers (real-time mode '
-                'only; a stale torque is not re-applied for longer)',
-                0.001, 10.0)),
-            ('max_catch_up', 0.1, _fdesc(
-                'real time: after a stall, run the missed periods back to back while the sim '
-                'is at most this far behind wall time, s; further behind it skips them '
-                '(an overrun)', 0.0, 10.0)),
-            ('lockstep', False, _desc(
-                'step only when a command for the current state arrives (deterministic)', B)),
-            ('surface', 'none', _desc('rigid contact surface', S, ' | '.join(names.SURFACES))),
-            ('surface_offset', 0.0, _fdesc('table height z / wall position x, m (world)',
-                                           -5.0, 5.0)),
-            ('surface_friction', 0.0, _fdesc('Coulomb friction of the surface', 0.0, 10.0)),
-            ('wrench_noise_std', [0.0] * 6, _desc(
-                'F/T sensor Gaussian noise std [fx fy fz mx my mz], N and N m (1 or 6 values)',
-                DA)),
-            ('wrench_bias', [0.0] * 6, _desc(
-                'F/T sensor offset [fx fy fz mx my mz], N and N m, sensor frame', DA)),
-            ('wrench_filter_cutoff', 0.0, _fdesc(
-                'F/T first-order low-pass cut-off, Hz (0 = off)', 0.0, 10000.0)),
-            ('initial_positions', Parameter.Type.DOUBLE_ARRAY, _desc(
-                'start configuration, rad, sim joint order (empty = home)', DA)),
-            ('publish_clock', True, _desc('publish sim time on /clock', B)),
-            ('clock_divider', 1, ParameterDescriptor(
-                description='publish /clock every N control periods', type=INT,
-                integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)])),
-            ('active_controller', '', _desc(
-                "controller whose commands are applied; '' = none, '*' = any sender", S)),
-            ('velocity_bandwidth', 20.0, _fdesc('velocity-servo bandwidth, Hz', 0.1, 1000.0)),
-            ('hold_bandwidth', 20.0, _fdesc('safe-hold damping rate, rad/s', 0.1, 1000.0)),
-        ]
-        self._param_names = [d[0] for d in decl]
-        self.declare_parameters('', decl)
+    def _validate_parameters(self, changes, proposed):
+        """Cross-parameter check (the specs checked types, ranges, choices and lengths)."""
+        if self._syncing_params or 'state_rate' not in changes:
+            return None
         try:
-            self.get_parameter('initial_positions')
-        except ParameterUninitializedException:
-            # rclpy cannot declare an empty array with a default (it would be a byte array).
-            self.set_parameters([Parameter('initial_positions', Parameter.Type.DOUBLE_ARRAY,
-                                           [])])
-
-    def _check_sensor_arrays(self, noise, bias):
-        noise, bias = list(noise), list(bias)
-        if len(noise) not in (1, 6) or not all(math.isfinite(v) and v >= 0 for v in noise):
-            raise ValueError(f'wrench_noise_std must be 1 or 6 numbers >= 0, got {noise}')
-        if len(bias) != 6 or not all(math.isfinite(v) for v in bias):
-            raise ValueError(f'wrench_bias must be 6 finite numbers, got {bias}')
-
-    def _on_set_parameters(self, params):
-        if self._syncing_params:
-            return SetParametersResult(successful=True)
-        new = {p.name: p.value for p in params}
-        for name in new:
-            if name in STRUCTURAL:
-                return SetParametersResult(successful=False, reason=(
-                    f'{name} is fixed after start-up: restart the node with '
-                    f'--ros-args -p {name}:=<value>'))
-        try:
-            rate = float(new.get('state_rate', self._rate))
-            substeps = substeps_for(self.core.period, rate)
-            mode = new.get('command_mode', self._mode)
-            if mode not in names.COMMAND_MODES:
-                raise ValueError(f"command_mode must be one of {', '.join(names.COMMAND_MODES)}"
-                                 f", got '{mode}'")
-            sensor_keys = ('wrench_noise_std', 'wrench_bias', 'wrench_filter_cutoff')
-            if any(k in new for k in sensor_keys):
-                cur = {k: new.get(k, self.get_parameter(k).value) for k in sensor_keys}
-                self._check_sensor_arrays(cur['wrench_noise_std'], cur['wrench_bias'])
+            substeps_for(self.core.period, float(changes['state_rate']))
         except ValueError as e:
-            return SetParametersResult(successful=False, reason=str(e))
-        # Valid: apply.
+            return str(e)
+        return None
+
+    def _commit_parameters(self, new):
+        """Apply accepted run-time changes."""
+        if self._syncing_params:
+            return
         with self.lock:
             if 'state_rate' in new:
-                self._rate, self._substeps, self._resync = rate, substeps, True
+                self._rate = float(new['state_rate'])
+                self._substeps = substeps_for(self.core.period, self._rate)
+                self._resync = True
             if 'command_timeout' in new:
                 self._timeout = float(new['command_timeout'])
             if 'max_catch_up' in new:
@@ -316,16 +400,30 @@ class SimNode(Node):
                 self._publish_clock = bool(new['publish_clock'])
             if 'clock_divider' in new:
                 self._clock_divider = int(new['clock_divider'])
-            if any(k in new for k in sensor_keys):
-                noise = list(cur['wrench_noise_std'])
+            if 'max_command_ratio' in new:
+                self._command_ratio = float(new['max_command_ratio'])
+            if 'tf_rate' in new:
+                self._robot_state.set_rate(new['tf_rate'])
+            if 'diagnostics_rate' in new:
+                self._diagnostics.set_rate(new['diagnostics_rate'])
+            sensor = ('wrench_noise_std', 'wrench_bias', 'wrench_filter_cutoff')
+            if any(k in new for k in sensor):
+                cur = {k: self.params.value(k) for k in sensor}
+                noise = cur['wrench_noise_std']
                 self.core.configure_sensor(noise if len(noise) == 6 else noise[0],
                                            cur['wrench_bias'], cur['wrench_filter_cutoff'])
-            if 'command_mode' in new and mode != self._mode:
-                self._set_mode(mode)
+            if 'command_mode' in new and new['command_mode'] != self._mode:
+                old = self._mode
+                self._set_mode(new['command_mode'])
+                if self._active not in ('', ANY_CONTROLLER):
+                    self.get_logger().warning(
+                        f"command_mode changed from {old} to {new['command_mode']}: "
+                        f"'{self._active}' (commanding {old}) is deactivated")
+                    self._switch('')
             if 'active_controller' in new:
                 self._switch(new['active_controller'])
             self._publish_status(force=True)
-        return SetParametersResult(successful=True)
+        self._bind_commands()
 
     def _sync_params(self, params):
         self._syncing_params = True
@@ -337,38 +435,32 @@ class SimNode(Node):
     # -------------------------------------------------------------------- commands
     def _on_command(self, msg):
         """Check a JointCommand and store it as the latest one (applied by the loop)."""
+        if self._destroyed:
+            return
+        try:
+            if msg.mode != self._mode:
+                raise ValueError(f"mode '{msg.mode}' but the sim takes {self._mode} commands")
+            data = command_data(msg, self.index)
+            if not (math.isfinite(msg.max_age) and msg.max_age >= 0.0):
+                raise ValueError(f'max_age must be a finite number >= 0 s, got {msg.max_age}')
+            limit = (self.core.robot.velocity_limit if self._mode == names.VELOCITY
+                     else self.core.robot.effort_limit)
+            over = np.abs(data) > self._command_ratio * limit
+            if over.any():
+                j = int(np.flatnonzero(over)[0])
+                raise ValueError(f'{self.core.joint_names[j]} = {data[j]:g} is beyond '
+                                 f'{self._command_ratio:g} x its limit {limit[j]:g}: malformed')
+        except ValueError as e:
+            self._reject_command(f"rejected command from '{msg.controller}': {e}")
+            return
         active = self._active
-        if msg.controller != active and active != ANY_CONTROLLER:
+        if (msg.controller != active and active != ANY_CONTROLLER) or self._foreign or (
+                self._token and msg.token != self._token):
+            # Not from the activated controller: another sender, or an old activation.
             with self._cond:
                 self.ignored_commands += 1
             return
-        reason = None
-        if msg.mode != self._mode:
-            reason = f"mode '{msg.mode}' but the sim takes {self._mode} commands"
-        elif msg.name:
-            order = self._order(tuple(msg.name))
-            if isinstance(order, str):
-                reason = order
-            elif len(msg.data) != self._n:
-                reason = f'{len(msg.name)} names but {len(msg.data)} values'
-        elif len(msg.data) != self._n:
-            reason = f'{len(msg.data)} values for {self._n} joints'
-        if reason is None:
-            data = np.array(msg.data, dtype=float)
-            if not np.isfinite(data).all():
-                reason = 'non-finite values'
-            elif msg.name:
-                ordered = np.empty(self._n)
-                ordered[order] = data
-                data = ordered
-        if reason is not None:
-            reason = f"rejected command from '{msg.controller}': {reason}"
-            with self._cond:
-                self.rejected_commands += 1
-                self._last_rejection = reason
-            self.get_logger().warning(reason, throttle_duration_sec=1.0)
-            return
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_nanoseconds(msg.header.stamp)
         now = time.monotonic()
         with self._cond:
             self._record_latency(stamp, now)
@@ -376,13 +468,19 @@ class SimNode(Node):
                 self.stale_commands += 1
                 return
             origin = stamp if 0 < stamp <= self._stamp_ns else self._stamp_ns
-            self._pending = _Command(data, stamp, now, origin)
+            self._pending = _Command(data, stamp, now, origin, msg.max_age)
             if not self._lockstep:
                 self._cond.notify_all()
         if self._lockstep:
             # Step right here: handing the command to the loop thread costs a GIL hand-off
             # (milliseconds) per cycle.
             self._lockstep_advance()
+
+    def _reject_command(self, reason):
+        with self._cond:
+            self.rejected_commands += 1
+            self._last_rejection = reason
+        self.get_logger().warning(reason, throttle_duration_sec=1.0)
 
     def _record_latency(self, stamp, now):
         """Latency of a valid command answering one of the recent states; _cond held."""
@@ -405,29 +503,11 @@ class SimNode(Node):
             return float(p50), float(p99), float(max(lat)), min(1.0, in_time / max(sent, 1))
         return math.nan, math.nan, math.nan, 0.0
 
-    def _order(self, joint_names):
-        """Sim index of each name in a command, or the reason it is not usable."""
-        order = self._order_cache.get(joint_names)
-        if order is not None:
-            return order
-        unknown = [j for j in joint_names if j not in self._index]
-        if unknown:
-            order = f"unknown joint(s) {', '.join(unknown)}"
-        elif len(set(joint_names)) != len(joint_names):
-            order = 'duplicate joint names'
-        elif len(joint_names) != self._n:
-            missing = [j for j in self.core.joint_names if j not in joint_names]
-            order = f"missing joint(s) {', '.join(missing)}"
-        else:
-            order = np.array([self._index[j] for j in joint_names])
-        if len(self._order_cache) < 64:
-            self._order_cache[joint_names] = order
-        return order
-
     def _take_pending(self):
         """The pending command becomes the applied one; _cond held."""
         cmd, self._pending = self._pending, None
         self._applied, self._cmd_time, self._cmd_origin = cmd.data, cmd.received, cmd.origin_ns
+        self._cmd_max_age = cmd.max_age
 
     def _take_command(self, now):
         """Command for this period (zero-order hold), or None for the safe hold."""
@@ -438,15 +518,28 @@ class SimNode(Node):
                 return None
             if now - self._cmd_time > self._timeout:
                 self._applied = None
+                self.watchdog_holds += 1
                 self._hold_reason = (f"watchdog: no valid command from '{self._active}' for "
                                      f'more than {self._timeout:g} s')
-            elif (self._stamp_ns - self._cmd_origin) * 1e-9 > self._timeout:
-                # Catching up after a stall: the torque belongs to a state too far back.
+            elif (self._stamp_ns - self._cmd_origin) * 1e-9 > self._max_age():
+                # Catching up after a stall, or a loop slower than the sender's gains allow:
+                # the torque belongs to a state too far back.
                 self._applied = None
+                self.watchdog_holds += 1
                 self._hold_reason = (f"watchdog: the command from '{self._active}' is more "
-                                     f'than {self._timeout:g} s of sim time old (catching up '
-                                     f'after a stall)')
+                                     f'than {self._max_age():g} s of sim time old ('
+                                     f'{self._age_limit_source()})')
             return self._applied
+
+    def _max_age(self):
+        """Sim-time age beyond which the applied command is dropped, s; _cond held."""
+        age = self._cmd_max_age
+        return min(age, self._timeout) if age > 0.0 else self._timeout
+
+    def _age_limit_source(self):
+        if 0.0 < self._cmd_max_age < self._timeout:
+            return "the delay its gains tolerate (JointCommand.max_age)"
+        return 'catching up after a stall'
 
     def _set_mode(self, mode):
         """Switch the command mode (lock held); commands in the old mode are dropped."""
@@ -456,11 +549,19 @@ class SimNode(Node):
             self._hold_reason = f'waiting for the first {mode} command'
         self.core.set_command_mode(mode)
 
-    def _switch(self, controller):
-        """Make ``controller`` the active one (lock held); return the previous one."""
+    def _switch(self, controller, topic=None, bound=False):
+        """Make ``controller`` the active one (lock held); return the previous one.
+
+        ``bound``: activated through the service: its commands come on ``topic`` with a new
+        token. Otherwise (a parameter, by hand) they come on ``names.JOINT_COMMANDS``.
+        """
         with self._cond:
             previous = self._active
             self._active = controller
+            self._activation += 1
+            self._token = secrets.randbits(63) | 1 if bound else 0
+            self._bound_node = controller if bound else ''
+            self._command_topic = topic if bound else names.JOINT_COMMANDS
             # The next applied command comes from the new controller; until it arrives the
             # drive keeps the last torque (zero-order hold) until command_timeout.
             self._pending = None
@@ -470,29 +571,96 @@ class SimNode(Node):
         self._publish_active()
         return previous
 
+    def _bind_commands(self):
+        """Listen to the command topic of the active controller only (executor thread)."""
+        want = None if self._active == '' else self._command_topic
+        sub = self._command_sub
+        if sub is not None and (want is None or sub.topic_name != want):
+            self.destroy_subscription(sub)
+            self._command_sub = sub = None
+        if sub is None and want is not None:
+            self._command_sub = self.create_subscription(JointCommand, want, self._on_command,
+                                                         QoSProfile(depth=10))
+
+    def _reactivate(self, why):
+        """The active controller must activate again (new token) before it commands."""
+        with self._cond:
+            if self._token:
+                self._activation += 1
+                self._token = secrets.randbits(63) | 1
+                self._pending, self._applied = None, None
+                self._hold_reason = f"{why}: waiting for '{self._active}' to activate again"
+
     def _publish_active(self):
-        self._active_pub.publish(String(data=self._active))
+        self._active_pub.publish(StringMsg(data=self._active))
 
     # --------------------------------------------------------------------- services
     def _on_activate(self, request, response):
         mode = request.mode
-        if mode and mode not in names.COMMAND_MODES:
-            response.success = False
-            response.message = (f"mode must be '' (keep) or one of "
-                                f"{', '.join(names.COMMAND_MODES)}, got '{mode}'")
+        reason = self._activation_problem(request)
+        if reason:
+            response.success, response.message = False, reason
+            self.get_logger().warning(f"activation of '{request.controller}' refused: {reason}")
             return response
+        topic = request.command_topic or f'/{request.controller}/commands'
         with self.lock:
             if mode and mode != self._mode:
                 self._set_mode(mode)
-            response.previous_controller = self._switch(request.controller)
+            response.previous_controller = self._switch(
+                request.controller, topic=topic, bound=request.controller != '')
+            response.token, response.activation = self._token, self._activation
             self._publish_status(force=True)
+            if (self._lockstep and request.controller and not self.core.diverged
+                    and self._thread is not None
+                    and response.previous_controller in ('', request.controller)):
+                # Nothing stepped the sim: the state to answer again, for the new controller
+                # (it subscribes to the states only when it activates; a controller taking
+                # over from another one has seen states flow first).
+                self._publish_state()
+        self._bind_commands()
         params = [Parameter('active_controller', value=request.controller)]
         if mode:
             params.append(Parameter('command_mode', value=mode))
         self._sync_params(params)
         response.success = True
         response.message = (f"active controller '{request.controller}' ({self._mode} "
-                            f"commands)")
+                            f"commands on {topic})" if request.controller else
+                            'no active controller: the sim holds the arm')
+        return response
+
+    def _activation_problem(self, request):
+        """Why an activation request is refused ('' if it is not)."""
+        mode = request.mode
+        if mode and mode not in names.COMMAND_MODES:
+            return (f"mode must be '' (keep) or one of {', '.join(names.COMMAND_MODES)}, "
+                    f"got '{mode}'")
+        if request.controller == ANY_CONTROLLER:
+            return (f"'{ANY_CONTROLLER}' (any sender) is set by hand, with the "
+                    f'active_controller parameter')
+        joints = list(request.joint_names)
+        if joints and sorted(joints) != sorted(self.core.joint_names):
+            return (f'its joints {joints} are not the joints of this sim '
+                    f'({self.core.robot.name}: {list(self.core.joint_names)})')
+        if self.conflict:
+            return self.conflict
+        return ''
+
+    def _on_recover(self, request, response):
+        """/sim/recover: clear a latched protective stop once the arm is at rest."""
+        with self.lock:
+            try:
+                cleared = self.core.recover()
+            except ValueError as e:
+                response.success, response.message = False, str(e)
+                return response
+            if cleared:
+                self._stop_reported = False
+                self._reactivate('recovered from a protective stop')
+            self._publish_status(force=True)
+        response.success = True
+        response.message = f'cleared: {cleared}' if cleared else 'no protective stop to clear'
+        if cleared:
+            self.get_logger().info(f'/sim/recover cleared the {cleared}')
         return response
 
     def _on_pause(self, request, response):
@@ -542,20 +710,30 @@ class SimNode(Node):
             except ValueError as e:
                 response.success, response.message = False, str(e)
                 return response
+            self.resets += 1
+            self._reset_time = self.core.t
             with self._cond:
                 self._pending, self._applied = None, None
                 self._hold_reason = 'reset: waiting for a command'
+            self._stop_reported = False
+            self._reactivate('reset')
             self._holding = True
-            self._publish_state()
+            # The status (resets, last_reset_time) first: the generator and the controllers
+            # then most likely know of the reset when its state arrives.
             self._publish_status(force=True)
+            self._publish_state()
             response.success = True
             response.message = f'reset to {config or "home"} at t = {self.core.t:.6f} s'
         self.get_logger().info(response.message)
         return response
 
     def _on_apply_wrench(self, request, response):
-        f, m = request.wrench.force, request.wrench.torque
-        w = [f.x, f.y, f.z, m.x, m.y, m.z]
+        w = wrench_vector(request.wrench)
+        problem = self._push_problem(w, request.duration)
+        if problem:
+            response.success, response.message = False, problem
+            return response
+        w = w.tolist()
         with self.lock:
             try:
                 self.core.apply_wrench(w, request.duration, body=request.body)
@@ -567,6 +745,50 @@ class SimNode(Node):
                             f'{request.duration:g} s' if request.duration > 0
                             else 'push cleared')
         return response
+
+    def _push_problem(self, w, duration):
+        """Why a push is refused ('' if it is within the max_push_* bounds)."""
+        get = self.params.value
+        f, m = float(np.linalg.norm(w[:3])), float(np.linalg.norm(w[3:]))
+        if not (math.isfinite(f) and math.isfinite(m) and math.isfinite(duration)):
+            return 'the wrench and the duration must be finite'
+        for what, value, key, unit in (('force', f, 'max_push_force', 'N'),
+                                       ('torque', m, 'max_push_torque', 'N m'),
+                                       ('duration', duration, 'max_push_duration', 's')):
+            if value > get(key):
+                return (f'push {what} {value:g} {unit} is above {key} = {get(key):g} {unit} '
+                        f'(a sim parameter)')
+        return ''
+
+    # ----------------------------------------------------------------- housekeeping
+    def _on_housekeeping(self):
+        """Executor-thread chores: the command subscription, a second publisher on it."""
+        self._bind_commands()
+        sub = self._command_sub
+        if sub is None or not self._bound_node:
+            return
+        writers = sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                         for i in self.get_publishers_info_by_topic(sub.topic_name))
+        foreign = writers if len(writers) > 1 else []
+        with self._cond:
+            if foreign and self._foreign != foreign:
+                self._pending, self._applied = None, None
+                self._hold_reason = (f'{len(writers)} publishers on {sub.topic_name} '
+                                     f'({", ".join(writers)}): commands held until one is left')
+                self.get_logger().error(self._hold_reason)
+            self._foreign = foreign
+
+    def _on_other_status(self, msg):
+        """Another sim on this domain: the one that started later refuses to run."""
+        if msg.sim_id == self.sim_id or self.conflict:
+            return
+        if msg.sim_id < self.sim_id:
+            self.conflict = (f'another sim runs on this ROS_DOMAIN_ID (sim_id {msg.sim_id}, '
+                             f'robot {msg.robot}): this one ({self.sim_id}) refuses to run')
+            self.get_logger().error(self.conflict)
+            self._stop.set()
+            self.exit_code = 1              # the executable exits with it (ros_env.run)
+            self.context.try_shutdown()
 
     # ------------------------------------------------------------------------ loop
     def start(self):
@@ -585,6 +807,7 @@ class SimNode(Node):
             self._thread = None
 
     def destroy_node(self):
+        self._destroyed = True          # a command still queued in an executor is dropped
         self.stop()
         return super().destroy_node()
 
@@ -678,6 +901,9 @@ class SimNode(Node):
             self._publish_status(force=True)
             return False
         self._periods += 1
+        if self.core.stop is not None and not self._stop_reported:
+            self._report_stop()
+            holding = True
         if holding != self._holding:
             self._holding = holding
             if holding:
@@ -687,42 +913,54 @@ class SimNode(Node):
         self._publish_state()
         return True
 
+    def _report_stop(self):
+        """A protective stop latched in this period: one ERROR line, and a repeat rule."""
+        self._stop_reported = True
+        active, t = self._active, self.core.t
+        text = f"{self.core.stop.text()}; active controller '{active or 'none'}'"
+        last = self._trips.get(active)
+        window = self.params.value('stop_repeat_window')
+        if active not in ('', ANY_CONTROLLER):
+            self._trips[active] = t
+            if last is not None and t - last <= window:
+                text += (f"; its second stop within {window:g} s: '{active}' is deactivated "
+                         f'(check its gains and references)')
+                self._switch('')
+        text += '. Clear it with /sim/recover (at rest) or /sim/reset.'
+        self.get_logger().error(text)
+        self._stop_text = text
+        self._publish_status(force=True)
+
     def _publish_state(self):
         """Publish /joint_states, /ft_sensor/wrench and /clock for the current state."""
         s = self.core.state()
-        ns = int(round(s.t * 1e9))
-        sec, nsec = divmod(ns, 1_000_000_000)
+        ns = seconds_to_nanoseconds(s.t)
         with self._cond:
             self._stamp_ns = ns
             # Taken before the publish: an answer may arrive before publish() returns.
             self._sent.append((ns, time.monotonic()))
             self._states_sent += 1
-        js = self._js
-        js.header.stamp.sec, js.header.stamp.nanosec = sec, nsec
-        js.position = array('d', s.q.tobytes())
-        js.velocity = array('d', s.dq.tobytes())
-        js.effort = array('d', s.tau.tobytes())
-        self._js_pub.publish(js)
-        w = self.core.wrench()
-        ws = self._ws
-        ws.header.stamp.sec, ws.header.stamp.nanosec = sec, nsec
-        f, m = ws.wrench.force, ws.wrench.torque
-        f.x, f.y, f.z, m.x, m.y, m.z = (float(v) for v in w)
-        self._wrench_pub.publish(ws)
+        # The state first: it is what every controller answers (a force controller in
+        # lockstep also waits for the wrench of the state's stamp, published right after).
+        self._js_pub.publish(fill_joint_state(self._js, s))
+        self._wrench_pub.publish(fill_wrench_stamped(self._ws, self.core.wrench(), s.t))
+        self._robot_state.update(ns, s.q)
         if self._publish_clock and self._periods % self._clock_divider == 0:
-            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = sec, nsec
+            set_stamp(self._clock_msg.clock, ns)
             self._clock_pub.publish(self._clock_msg)
 
     def _publish_status(self, force=False):
         """Publish /sim/status about once per second and whenever something changed."""
         core = self.core
-        sig = (self._paused, self._holding, core.diverged, self._active, self._mode)
+        sig = (self._paused, self._holding, core.diverged, core.stop is None, self._active,
+               self._mode, self._activation, self.resets)
         counts = (self.rejected_commands, self.ignored_commands)
         now = time.monotonic()
         periodic = now >= self._status_next
+        heartbeat = now >= self._status_last + STATUS_HEARTBEAT
         # Counter changes publish at most 10 times a second (a flood must not flood).
         counted = counts != self._status_counts and now >= self._status_last + 0.1
-        if not (force or periodic or counted or sig != self._status_sig):
+        if not (force or periodic or heartbeat or counted or sig != self._status_sig):
             return
         self._status_last, self._status_counts = now, counts
         if periodic:
@@ -744,6 +982,14 @@ class SimNode(Node):
         msg.lockstep = self._lockstep
         msg.holding = self._holding
         msg.diverged = core.diverged
+        msg.protective_stop = core.stopped
+        msg.stop_reason = (core.message if core.diverged else
+                           self._stop_text if core.stop is not None else '')
+        msg.protective_stops = core.stops
+        msg.activation = self._activation
+        msg.sim_id = self.sim_id
+        msg.resets = self.resets
+        msg.last_reset_time = self._reset_time
         msg.message = self._status_message()
         msg.sim_time = core.t
         msg.target_rate = self._rate
@@ -762,6 +1008,10 @@ class SimNode(Node):
         core = self.core
         if core.diverged:
             text = core.message
+        elif core.stop is not None:
+            text = self._stop_text
+        elif self.conflict:
+            text = self.conflict
         elif self._paused:
             text = 'paused (/sim/step steps one period, /sim/pause false resumes)'
         elif self._holding:
@@ -769,6 +1019,9 @@ class SimNode(Node):
         else:
             text = f"running: commands from '{self._active}'"
         extra = []
+        if self._foreign:
+            extra.append(f'commands held: {len(self._foreign)} publishers on '
+                         f'{self._command_topic} ({", ".join(self._foreign)})')
         if self._overruns:
             extra.append(f'{self._overruns} overrun(s)')
         if self.stale_commands:
@@ -776,6 +1029,30 @@ class SimNode(Node):
         if self._last_rejection:
             extra.append(f'last {self._last_rejection}')
         return '; '.join([text] + extra)
+
+    def health(self):
+        """The counters /diagnostics judges (``health.SimSnapshot``); any thread."""
+        core = self.core
+        return health.SimSnapshot(
+            wall=time.monotonic(), sim_time=core.t, periods=self._periods,
+            target_rate=self._rate, lockstep=self._lockstep, paused=self._paused,
+            diverged=core.diverged, stopped=core.stopped, holding=self._holding,
+            active=self._active, stops=core.stops, overruns=self._overruns,
+            watchdog_holds=self.watchdog_holds, rejected=self.rejected_commands,
+            ignored=self.ignored_commands, stale=self.stale_commands,
+            latency=self._latency_stats,
+            stop_text=(core.message if core.diverged else
+                       self._stop_text if core.stop is not None else ''),
+            hold_reason=self._hold_reason, last_rejection=self._last_rejection,
+            problem=core.message if core.diverged else self.conflict,
+            foreign=tuple(self._foreign))
+
+    def _sim_stamp(self):
+        """builtin_interfaces/Time of the current sim time."""
+        from builtin_interfaces.msg import Time
+        stamp = Time()
+        set_stamp(stamp, seconds_to_nanoseconds(self.core.t))
+        return stamp
 
     @property
     def overruns(self):
@@ -785,25 +1062,9 @@ class SimNode(Node):
 
 def main(args=None):
     """Entry point of the ``sim_node`` executable (``ros2 run robot_sim_py sim_node``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        # Not the EventsExecutor: in rclpy 7.1 its services went unanswered across processes.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as e:
-        # Invalid start-up parameters: the reason, not a traceback.
-        print(f'[sim] {e}', flush=True)
-        raise SystemExit(1)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        try_shutdown()
+    # Not the EventsExecutor: in rclpy 7.1 its services went unanswered across processes.
+    return run(lambda: SimNode(unique_check=UNIQUE_CHECK), args, name=names.SIM_NODE)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -85,6 +85,24 @@ class TaskReference:
     motion_axes: np.ndarray = field(default_factory=lambda: np.ones(6, dtype=bool))
 
 
+@dataclass
+class SensorWrench:
+    """A force-torque reading as the sensor gives it: in the sensor (flange) frame.
+
+    The laws that need the wrench move it into world axes about the EE point with their own
+    kinematics of the cycle (``TaskDynamics.wrench_world``), so that a cycle runs forward
+    kinematics once.
+
+    Attributes
+    ----------
+    wrench : ndarray, shape (6,)
+        ``[f; m]`` applied by the end effector to the environment, N and N m, sensor frame,
+        moment about the sensor origin.
+    """
+
+    wrench: np.ndarray
+
+
 class ControlLaw:
     """Base class of every control law.
 
@@ -94,6 +112,10 @@ class ControlLaw:
 
     #: 'effort' (N m) or 'velocity' (rad/s): what ``update`` returns.
     output = 'effort'
+    #: 'joint' (``update`` takes a JointReference) or 'task' (a TaskReference).
+    reference_kind = 'joint'
+    #: Whether ``update`` needs the measured wrench (force control, impedance with a sensor).
+    uses_wrench = False
 
     def reset(self, state):
         """Reset integrators and filters so that control starts from ``state``.
@@ -103,6 +125,25 @@ class ControlLaw:
         state : RobotState
             Measured state at the hand-over instant.
         """
+
+    def advance(self, t, state):
+        """Move the law's clock (``self._t_prev``) to ``t``; return ``dt``, s.
+
+        The first call after construction resets the law at ``state`` (``dt = 0``).
+
+        Raises
+        ------
+        ValueError
+            If time runs backwards: call ``reset(state)`` after a clock jump.
+        """
+        if getattr(self, '_t_prev', None) is None:
+            self.reset(state)
+        dt = float(t) - self._t_prev
+        if dt < 0.0:
+            raise ValueError(
+                f'time went backwards (dt = {dt} s); call reset(state) after a clock jump')
+        self._t_prev = float(t)
+        return dt
 
     def update(self, t, state, reference, wrench=None):
         """Compute one command.
@@ -115,8 +156,9 @@ class ControlLaw:
             Measured state.
         reference : JointReference or TaskReference
             Set-point for this cycle.
-        wrench : ndarray, shape (6,), optional
-            Measured end-effector wrench ``[f; m]`` (world frame).
+        wrench : ndarray, shape (6,), or SensorWrench, optional
+            Measured end-effector wrench ``[f; m]``: world-aligned at the EE point, or the
+            raw sensor reading.
 
         Returns
         -------

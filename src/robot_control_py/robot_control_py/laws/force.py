@@ -23,8 +23,22 @@ import math
 
 import numpy as np
 
-from .kinematics import check_wrench, damped_inverse_psd, gain_vector
+from ..design import DEFAULT_NATURAL_FREQUENCY
+from .checks import broadcast, check_wrench, gain_vector
+from .kinematics import damped_inverse_psd
 from .task_space import pd_gains, TaskLaw
+
+
+#: Defaults of the force servo, the hybrid_force_controller's too: K_fp (< 1 against stiff
+#: contacts, MR 11.5), K_fi (1/s), K_damp per axis (N s/m, N m s/rad) and the clamp of the
+#: force integral (N s, N m s).
+K_FP = 0.3
+K_FI = 10.0
+K_DAMP = (20.0, 20.0, 20.0, 1.0, 1.0, 1.0)
+I_MAX = 5.0
+#: Reference speed along the motion directions above which the hybrid law's friction
+#: compensation acts fully (it fades in linearly below), m/s.
+FRICTION_GATE_SPEED = 1e-3
 
 
 def constraint_from_normal(normal, task='pose'):
@@ -124,15 +138,15 @@ def _constraint_inertia(A, lambda_inv, eps):
 class _ForceServo(TaskLaw):
     """The PI force servo with anti-windup, shared by the two force laws."""
 
-    def __init__(self, robot, task='pose', *, k_fp=0.0, k_fi=0.0, k_damp=None,
-                 i_max=math.inf, **options):
+    uses_wrench = True
+
+    def __init__(self, robot, task='pose', *, k_fp=K_FP, k_fi=K_FI, k_damp=K_DAMP,
+                 i_max=I_MAX, **options):
         super().__init__(robot, task, **options)
         self.k_fp = gain_vector(k_fp, self.m, 'k_fp')
         self.k_fi = gain_vector(k_fi, self.m, 'k_fi')
-        if k_damp is None:
-            k_damp = [20.0] * 3 + [1.0] * 3
-            k_damp = k_damp[:self.m]
-        self.k_damp = gain_vector(k_damp, self.m, 'k_damp')
+        self.k_damp = gain_vector(broadcast(k_damp, self.m, 'k_damp', longer=(6,)), self.m,
+                                  'k_damp')
         self.i_max = gain_vector(i_max, self.m, 'i_max', allow_inf=True)
         self.f_int = np.zeros(self.m)
         self.force_error = np.zeros(self.m)
@@ -188,13 +202,13 @@ class ForceControl(_ForceServo):
     task : {'position', 'pose'}
         Force only (m = 3) or force and moment (m = 6).
     k_fp : float or array_like, shape (m,)
-        Proportional force gain (dimensionless).
+        Proportional force gain (dimensionless; default ``K_FP``).
     k_fi : float or array_like, shape (m,)
-        Integral force gain, 1/s.
-    k_damp : float or array_like, shape (m,)
-        Velocity damping, N s/m and N m s/rad (default 20 and 1).
+        Integral force gain, 1/s (default ``K_FI``).
+    k_damp : float or array_like, shape (m,) or (6,)
+        Velocity damping, N s/m and N m s/rad (default ``K_DAMP``: 20 and 1).
     i_max : float or array_like, shape (m,)
-        Clamp of ``int F_e dt`` (N s, N m s), anti-windup.
+        Clamp of ``int F_e dt`` (N s, N m s), anti-windup (default ``I_MAX``).
     gravity : {'gravity', 'full'}
         Bias compensation: ``g(q)`` (MR) or ``h(q, dq) = C dq + g`` (both add ``b dq`` when
         ``friction``).
@@ -212,7 +226,7 @@ class ForceControl(_ForceServo):
         self.use_posture = bool(posture)
 
     def _compute(self, dt, ref, wrench):
-        F = self.force_command(dt, ref[4][:self.m], wrench[:self.m])
+        F = self.force_command(dt, ref.wrench[:self.m], wrench[:self.m])
         full = self.gravity == 'full'
         if self.use_posture:
             # J^T F + N^T M a_0 + g (or h): one RNEA call on a redundant arm.
@@ -241,6 +255,25 @@ class HybridMotionForce(_ForceServo):
       error (friction along a motion direction, say), its integral and the velocity damping
       only act there. For a constraint along coordinate axes ``(I - P) S = S``.
 
+    * friction compensation (not in MR 11.6, whose constraint is frictionless): while the
+      reference moves tangentially (speed ``v_t`` of ``(I - S) V_d``), the measured friction
+      is fed forward along the commanded direction,
+      ``F_c = g [|f_t| v_t / |v_t|; m_t]`` with ``[f_t; m_t] = (I - S) F_tip`` (the friction
+      of the contact and its moment about the EE point) and the gate
+      ``g = min(1, |v_t| / FRICTION_GATE_SPEED)``, low-pass filtered with the time constant
+      ``friction_time_constant``, so that friction does not drag the motion servo (at
+      mu = 0.3 and 10 N the servo at ``natural_frequency`` 20 lags 6 mm and tilts 28 mrad
+      without it). A contact that sticks while the reference moves reads a growing ``|f_t|``
+      and breaks free; a sliding one reads ``mu f_n`` whatever is fed forward. The filter
+      matters where the arm's inertia couples tangential forces into the normal one (the
+      normal force of a sliding contact is ``f_n / (1 - mu c.e)``, ``c = -W_tn / W_nn`` of
+      the contact point's mobility ``W = J M^-1 J^T``, ``|c|`` up to 1.5 on the panda): fed
+      back one cycle late and unfiltered, the compensation's own share of that coupling has
+      a loop gain ``-mu c.e / (1 - mu c.e)``, beyond -1 from ``mu c.e = 0.5``. ``|f_t|`` is
+      bounded by ``friction_compensation`` times the measured force along the force
+      directions, so a motion axis blocked by an obstacle is never pushed harder and harder;
+      nothing is compensated at rest, out of contact or without force axes.
+
     With a rigid flat constraint (``A`` constant) and an exact model the contact wrench is
     ``F_tip = (I - P) F_f`` and the end effector accelerates as ``Lambda^-1 P Lambda a = a``
     (MR 11.6; ``a`` is already tangent to the constraint).
@@ -257,6 +290,13 @@ class HybridMotionForce(_ForceServo):
     constraint : array_like, shape (k, m) or (3,), optional
         Fixed natural constraints ``A``, or a surface normal (3,). None: from
         ``reference.motion_axes``.
+    friction_compensation : float
+        Largest ratio (>= 0, dimensionless, a friction coefficient) of the compensated
+        tangential force to the measured force along the force directions; 0 switches the
+        compensation off (MR's law). Default 1.0 (above any chalk, wood or steel contact).
+    friction_time_constant : float
+        Time constant of the compensation's first-order filter, s (>= 0; default 0.01;
+        0 = unfiltered).
     task : {'position', 'pose'}
     **options
         See ``TaskLaw`` (posture, ``friction``, ``lambda_eps``).
@@ -276,36 +316,62 @@ class HybridMotionForce(_ForceServo):
     ``constraint_wrench``). Where ``Lambda`` is filtered, ``P Lambda a`` is formed.
     """
 
-    def __init__(self, robot, kp=None, kd=None, *, ki=0.0, natural_frequency=10.0,
-                 damping_ratio=1.0, constraint=None, task='pose', k_fp=0.0, k_fi=0.0,
-                 k_damp=None, i_max=math.inf, motion_i_max=math.inf, **options):
+    def __init__(self, robot, kp=None, kd=None, *, ki=0.0,
+                 natural_frequency=DEFAULT_NATURAL_FREQUENCY, damping_ratio=1.0,
+                 constraint=None, task='pose', k_fp=K_FP, k_fi=K_FI, k_damp=K_DAMP,
+                 i_max=I_MAX, motion_i_max=math.inf, friction_compensation=1.0,
+                 friction_time_constant=0.01, **options):
         super().__init__(robot, task, k_fp=k_fp, k_fi=k_fi, k_damp=k_damp, i_max=i_max,
                          **options)
+        for label, value in (('friction_compensation', friction_compensation),
+                             ('friction_time_constant', friction_time_constant)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{label} must be >= 0, got {value}')
+        self.friction_compensation = float(friction_compensation)
+        self.friction_time_constant = float(friction_time_constant)
+        self.F_c = np.zeros(self.m)
         self.kp, self.kd = pd_gains(self.m, kp, kd, natural_frequency, damping_ratio)
         self.ki = gain_vector(ki, self.m, 'ki')
         self.motion_i_max = gain_vector(motion_i_max, self.m, 'motion_i_max', allow_inf=True)
         self.e_int = np.zeros(self.m)
-        if constraint is None:
-            self.constraint = None
-        else:
-            A = np.asarray(constraint, dtype=float)
-            if A.shape == (3,):
-                A = constraint_from_normal(A, self.dyn.task)
-            if A.ndim != 2 or A.shape[1] != self.m or not np.all(np.isfinite(A)):
-                raise ValueError(f'constraint must be a surface normal (3,) or a (k, {self.m}) '
-                                 f'matrix, got shape {A.shape}')
-            if np.linalg.matrix_rank(A) != A.shape[0]:
-                raise ValueError('constraint rows must be linearly independent')
-            self.constraint = A
-            self._S_fixed = A.T @ np.linalg.solve(A @ A.T, A)
+        self.set_constraint(constraint)
         self.A = np.zeros((0, self.m))
         self._lambda_inv = None
-        self._axes_key = None
         self._S = np.zeros((self.m, self.m))
 
     def _reset_integrators(self):
         super()._reset_integrators()
         self.e_int = np.zeros(self.m)
+        self.F_c = np.zeros(self.m)
+
+    def set_constraint(self, constraint):
+        """Set the fixed natural constraints (see ``constraint``), from the next cycle on.
+
+        Parameters
+        ----------
+        constraint : array_like, shape (k, m) or (3,), or None
+            ``A``, a surface normal (3,), or None to take them from ``motion_axes``.
+
+        Raises
+        ------
+        ValueError
+            Wrong shape, non-finite or dependent rows (nothing changes then).
+        """
+        # The selection cache (motion_axes -> A, S) is rebuilt on the next cycle.
+        self._axes_key = None
+        if constraint is None:
+            self.constraint = None
+            return
+        A = np.asarray(constraint, dtype=float)
+        if A.shape == (3,):
+            A = constraint_from_normal(A, self.dyn.task)
+        if A.ndim != 2 or A.shape[1] != self.m or not np.all(np.isfinite(A)):
+            raise ValueError(f'constraint must be a surface normal (3,) or a (k, {self.m}) '
+                             f'matrix, got shape {A.shape}')
+        if np.linalg.matrix_rank(A) != A.shape[0]:
+            raise ValueError('constraint rows must be linearly independent')
+        self.constraint = A
+        self._S_fixed = A.T @ np.linalg.solve(A @ A.T, A)
 
     @property
     def P(self):
@@ -343,12 +409,48 @@ class HybridMotionForce(_ForceServo):
         a -= S @ a
         # Force servo, in the constrained directions only.
         F_f = self.force_command(dt, F_d[:m], wrench[:m], S)
-        # F = P Lambda a + (I - P) F_f - Lambda Jdot dq.
+        F_c = self.friction_wrench(dt, wrench[:m], S, twist[:m])
+        # F = P Lambda a + (I - P) F_f - Lambda Jdot dq (+ F_c).
         if d.lambda_damped:
             # Lambda is filtered (near a singularity): P Lambda a != Lambda a.
             lam = d.Lambda
             P = projection_matrix(A, self._lambda_inv)
-            return self.operational_torque(wrench=P.dot(lam.dot(a) - F_f) + F_f
-                                           - lam.dot(d.jdot_dq))
+            F = P.dot(lam.dot(a) - F_f) + F_f - lam.dot(d.jdot_dq)
+            return self.operational_torque(wrench=F if F_c is None else F + F_c)
         # With the exact Lambda, P Lambda a = Lambda a since A a = 0.
-        return self.operational_torque(a, constraint_wrench(A, self._lambda_inv, F_f))
+        F = constraint_wrench(A, self._lambda_inv, F_f)
+        return self.operational_torque(a, F if F_c is None else F + F_c)
+
+    def friction_wrench(self, dt, F_tip, S, V_d):
+        """Friction compensation ``F_c`` (see the class docstring), shape (m,), or None.
+
+        Parameters
+        ----------
+        dt : float
+            Time since the last cycle, s (the filter's step).
+        F_tip : ndarray, shape (m,)
+            Measured wrench applied to the environment, world-aligned at the EE point.
+        S : ndarray, shape (m, m)
+            Orthogonal projector onto the force directions.
+        V_d : ndarray, shape (m,)
+            Reference twist, m/s and rad/s.
+        """
+        if self.friction_compensation <= 0.0:
+            return None
+        raw = np.zeros(self.m)
+        if S.any():
+            v = V_d - S.dot(V_d)
+            speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+            if speed > 0.0:
+                along = S.dot(F_tip)
+                raw = F_tip - along
+                f_n = math.sqrt(along[0] ** 2 + along[1] ** 2 + along[2] ** 2)
+                f_t = min(math.sqrt(raw[0] ** 2 + raw[1] ** 2 + raw[2] ** 2),
+                          self.friction_compensation * f_n)
+                raw[:3] = (f_t / speed) * v[:3]
+                raw *= min(1.0, speed / FRICTION_GATE_SPEED)
+        tau = self.friction_time_constant
+        if tau > 0.0:
+            raw = self.F_c + (1.0 - math.exp(-dt / tau)) * (raw - self.F_c)
+        self.F_c = raw
+        return raw if raw.any() else None

@@ -28,7 +28,7 @@ Damping: explicit per-axis ``damping`` arrays, or from ``damping_ratio`` zeta pe
 import numpy as np
 
 from .base import JointReference
-from .kinematics import check_wrench, gain_vector, require_finite, shaped
+from .checks import check_wrench, gain_vector, require_finite, shaped
 from .task_space import TaskLaw
 
 
@@ -80,6 +80,8 @@ class CartesianImpedance(_CartesianBase):
     ``update`` needs the measured wrench (raises ValueError without it).
     """
 
+    uses_wrench = True
+
     def __init__(self, robot, stiffness, damping=None, *, inertia=None, **options):
         super().__init__(robot, stiffness, damping, **options)
         self._inertia_given = inertia is not None
@@ -106,7 +108,7 @@ class CartesianImpedance(_CartesianBase):
     def _compute(self, dt, ref, wrench):
         F_tip = wrench[:self.m]
         e, ed = self._errors(ref)
-        a = ref[3][:self.m] + (self.damping_matrix() * ed + self.stiffness * e - F_tip) \
+        a = ref.accel[:self.m] + (self.damping_matrix() * ed + self.stiffness * e - F_tip) \
             / self.inertia
         return self.operational_torque(a, F_tip)
 
@@ -151,7 +153,7 @@ class CartesianSpringDamper(_CartesianBase):
     def _compute(self, dt, ref, wrench):
         e, ed = self._errors(ref)
         F = self.stiffness * e + self.damping_matrix() * ed
-        return self.operational_torque(ref[3][:self.m] if self.feedforward else None, F)
+        return self.operational_torque(ref.accel[:self.m] if self.feedforward else None, F)
 
 
 class JointImpedance(TaskLaw):
@@ -176,6 +178,8 @@ class JointImpedance(TaskLaw):
         See ``TaskLaw`` (``friction``).
     """
 
+    reference_kind = 'joint'
+
     def __init__(self, robot, stiffness, damping=None, *, damping_ratio=1.0,
                  feedforward=False, **options):
         super().__init__(robot, **options)
@@ -190,11 +194,11 @@ class JointImpedance(TaskLaw):
         if not isinstance(reference, JointReference):
             raise ValueError('JointImpedance needs a JointReference')
         shape = (self.n,)
-        ref = (shaped(reference.q, shape, 'reference.q'),
-               shaped(reference.dq, shape, 'reference.dq'),
-               shaped(reference.ddq, shape, 'reference.ddq'))
-        require_finite((*state, *ref), ('state.q', 'state.dq', 'reference.q', 'reference.dq',
-                                        'reference.ddq'))
+        ref = JointReference(shaped(reference.q, shape, 'reference.q'),
+                             shaped(reference.dq, shape, 'reference.dq'),
+                             shaped(reference.ddq, shape, 'reference.ddq'))
+        require_finite((*state, ref.q, ref.dq, ref.ddq),
+                       ('state.q', 'state.dq', 'reference.q', 'reference.dq', 'reference.ddq'))
         return ref
 
     def damping_matrix(self):
@@ -205,10 +209,9 @@ class JointImpedance(TaskLaw):
 
     def _compute(self, dt, ref, wrench):
         d = self.dyn
-        q_d, dq_d, ddq_d = ref
-        e = q_d - d.q
+        e = ref.q - d.q
         self.error = e
-        tau = self.stiffness * e + self.damping_matrix() * (dq_d - d.dq) + self.bias()
+        tau = self.stiffness * e + self.damping_matrix() * (ref.dq - d.dq) + self.bias()
         if self.feedforward:
-            tau = tau + d.M @ ddq_d
+            tau = tau + d.M @ ref.ddq
         return tau

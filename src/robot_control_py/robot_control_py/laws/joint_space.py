@@ -106,13 +106,7 @@ class JointFeedbackLaw(ControlLaw):
 
     def _step(self, t, state):
         """Advance the clock; return ``(dt, dq)`` for this cycle (auto-reset on first call)."""
-        if self._t_prev is None:
-            self.reset(state)
-        dt = float(t) - self._t_prev
-        if dt < 0.0:
-            raise ValueError(
-                f'time went backwards (dt = {dt} s); call reset(state) after a clock jump')
-        self._t_prev = float(t)
+        dt = self.advance(t, state)
         if self.velocity_source == 'measured':
             return dt, state.dq
         return dt, self.velocity_estimator.update(state.q, dt)

@@ -1,13 +1,11 @@
 """Task-space helpers shared by the task-space, force and impedance laws (pure numpy).
 
-* ``so3_error`` / ``pose_error``: task errors on SO(3) and SE(3) (rotation vector of
-  ``R_d R^T``, not Euler-angle differences).
 * ``damped_inverse_psd`` / ``damped_pinv``: inverses that stay finite and bounded at
   singular configurations (filtered damped least squares, documented below).
 * ``TaskDynamics``: one Pinocchio pass per control cycle that caches ``M``, ``M^-1``,
   ``h``, the end-effector pose, ``J``, ``Jdot dq`` and the operational-space quantities.
-* ``check_*``: input validation (wrong size or non-finite input raises ``ValueError``
-  before any law state changes).
+Task errors on SO(3) and SE(3) are in ``robot_control_py.spatial``, input checks in
+``laws.checks``.
 
 Conventions (see ``laws.base``): spatial vectors are ``[linear; angular]``, world-aligned at
 the end-effector point (Pinocchio LOCAL_WORLD_ALIGNED); wrenches are the wrench the end
@@ -20,6 +18,8 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
+from ..spatial import pose_error, transform_wrench
+
 #: Task kinds: 'position' (m = 3, [x y z]) or 'pose' (m = 6, [x y z rx ry rz]).
 TASKS = ('position', 'pose')
 TASK_DIM = {'position': 3, 'pose': 6}
@@ -31,46 +31,6 @@ LAMBDA_EPS = 1e-2
 #: damped (joint speeds per unit task speed are bounded by 1/sqrt(eps) = 20). The panda's
 #: smallest singular value at home is 0.22, the UR5's 0.22.
 PINV_EPS = 2.5e-3
-
-
-# ---------------------------------------------------------------- errors on SO(3) / SE(3)
-
-def so3_error(R_d, R):
-    """Orientation error as a rotation vector in the world frame.
-
-    ``e_R = log(R_d R^T)``: the axis-angle rotation, expressed in the world frame, that takes
-    the current orientation ``R`` to the desired ``R_d`` (``R_d = exp([e_R]) R``). It is the
-    SO(3) counterpart of ``x_d - x`` (seed 000, task-space error ``x_e = x_d - x``), and its
-    rate is ``w_d - w`` to first order in the error (exactly when the error axis is fixed).
-
-    Parameters
-    ----------
-    R_d, R : ndarray, shape (3, 3)
-        Desired and current rotation matrices (world from end effector).
-
-    Returns
-    -------
-    ndarray, shape (3,)
-        Rotation vector, rad, norm in [0, pi].
-    """
-    return pin.log3(R_d.dot(R.T))
-
-
-def pose_error(p_d, R_d, p, R):
-    """Pose error ``[p_d - p; log(R_d R^T)]``, shape (6,), m and rad, world frame.
-
-    Parameters
-    ----------
-    p_d, p : ndarray, shape (3,)
-        Desired and current end-effector positions, m.
-    R_d, R : ndarray, shape (3, 3)
-        Desired and current orientations.
-
-    Returns
-    -------
-    ndarray, shape (6,)
-    """
-    return np.concatenate((p_d - p, so3_error(R_d, R)))
 
 
 # ---------------------------------------------------------------- damped inverses
@@ -206,181 +166,6 @@ def damped_pinv(J, eps=PINV_EPS):
     return J.T @ inv
 
 
-# ---------------------------------------------------------------- input validation
-
-def as_vector(value, size, what):
-    """Return ``value`` as a finite float vector of shape ``(size,)`` or raise ValueError.
-
-    Finiteness is checked on the sum (one reduction per cycle), which also refuses vectors
-    whose entries are finite but so large (~1e308) that they overflow.
-    """
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f'{what} must be a numeric vector of length {size}') from None
-    if v.shape != (size,):
-        raise ValueError(f'{what} must have shape ({size},), got {v.shape}')
-    if not math.isfinite(v.sum()):
-        raise ValueError(f'{what} must be finite, got {v}')
-    return v
-
-
-def gain_vector(value, size, what, allow_zero=True, allow_inf=False):
-    """Broadcast a scalar or per-axis gain to shape ``(size,)``; reject negative/non-finite.
-
-    ``allow_inf`` accepts ``+inf`` (limits such as an integrator clamp); NaN is always refused.
-    """
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f'{what} must be a number or {size} numbers') from None
-    if v.ndim == 0:
-        v = np.full(size, float(v))
-    if v.shape != (size,):
-        raise ValueError(f'{what} must be a scalar or have shape ({size},), got {v.shape}')
-    if np.any(np.isnan(v)) or (not allow_inf and not np.all(np.isfinite(v))):
-        raise ValueError(f'{what} must be finite, got {v}')
-    if np.any(v < 0.0) or (not allow_zero and np.any(v == 0.0)):
-        raise ValueError(f'{what} must be {"" if allow_zero else "strictly "}positive, got {v}')
-    return v.copy()
-
-
-def check_state(state, n):
-    """Validate a ``RobotState``; return ``(q, dq)``, each shape (n,), or raise ValueError."""
-    q = as_vector(getattr(state, 'q', None), n, 'state.q')
-    dq = as_vector(getattr(state, 'dq', None), n, 'state.dq')
-    t = getattr(state, 't', 0.0)
-    if not math.isfinite(float(t)):
-        raise ValueError(f'state.t must be finite, got {t}')
-    return q, dq
-
-
-def check_rotation(R, what='rotation', tol=1e-6):
-    """Return ``R`` as a (3, 3) rotation matrix or raise ValueError (tolerance on R R^T = I)."""
-    try:
-        R = np.asarray(R, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f'{what} must be a 3x3 rotation matrix') from None
-    if R.shape != (3, 3) or not math.isfinite(R.sum()):
-        raise ValueError(f'{what} must be a finite 3x3 rotation matrix, got shape {R.shape}')
-    _check_orthonormal(R, what, tol)
-    return R
-
-
-def _check_orthonormal(R, what, tol):
-    # Plain float arithmetic on the 9 entries: cheaper than numpy for a 3x3.
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R.tolist()
-    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
-    gram = (a0 * a0 + a1 * a1 + a2 * a2 - 1.0, b0 * b0 + b1 * b1 + b2 * b2 - 1.0,
-            c0 * c0 + c1 * c1 + c2 * c2 - 1.0, a0 * b0 + a1 * b1 + a2 * b2,
-            a0 * c0 + a1 * c1 + a2 * c2, b0 * c0 + b1 * c1 + b2 * c2)
-    # Written so that NaN fails too: this check also covers the matrix's finiteness.
-    if not (det > 0.0 and max(gram) <= tol and min(gram) >= -tol):
-        if not np.all(np.isfinite(R)):
-            raise ValueError(f'{what} must be finite, got {R.tolist()}')
-        raise ValueError(f'{what} is not a rotation matrix (R R^T != I or det < 0)')
-
-
-def shaped(value, shape, what):
-    """Return ``value`` as a float array of ``shape`` or raise ValueError (no finiteness check).
-
-    Pair it with ``require_finite``, which checks several arrays in one reduction.
-    """
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f'{what} must be numeric with shape {shape}') from None
-    if v.shape != shape:
-        raise ValueError(f'{what} must have shape {shape}, got {v.shape}')
-    return v
-
-
-def require_finite(arrays, names):
-    """Raise ValueError unless every array of ``arrays`` is finite.
-
-    Parameters
-    ----------
-    arrays : sequence of ndarray
-        1-D arrays (pass ``R.ravel()`` for a matrix).
-    names : sequence of str
-        Their names, for the message.
-
-    Notes
-    -----
-    One concatenation and one sum cover all arrays, which also refuses entries so large
-    (~1e308) that they overflow; the culprit is looked up only on failure.
-    """
-    if math.isfinite(np.concatenate(arrays).sum()):
-        return
-    for name, a in zip(names, arrays):
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f'{name} must be finite, got {a}')
-    raise ValueError(f'{", ".join(names)}: values too large (their sum overflows)')
-
-
-_STATE_FIELDS = ('state.q', 'state.dq')
-_REFERENCE_FIELDS = ('reference.position', 'reference.twist', 'reference.accel',
-                     'reference.wrench')
-
-
-def check_task_reference(ref, state=None):
-    """Validate a ``TaskReference``.
-
-    Parameters
-    ----------
-    ref : TaskReference
-        Or any object with its attributes.
-    state : (ndarray, ndarray), optional
-        The measured ``(q, dq)``, already shaped: their finiteness is checked in the same
-        reduction as the reference's.
-
-    Returns
-    -------
-    p : ndarray, shape (3,)
-    R : ndarray, shape (3, 3)
-    twist, accel, wrench : ndarray, shape (6,)
-    motion_axes : ndarray of bool, shape (6,)
-
-    Raises
-    ------
-    ValueError
-        On a wrong size, a non-finite value or a non-rotation matrix.
-    """
-    p = shaped(getattr(ref, 'position', None), (3,), 'reference.position')
-    R = shaped(getattr(ref, 'rotation', None), (3, 3), 'reference.rotation')
-    twist = shaped(getattr(ref, 'twist', None), (6,), 'reference.twist')
-    accel = shaped(getattr(ref, 'accel', None), (6,), 'reference.accel')
-    wrench = shaped(getattr(ref, 'wrench', None), (6,), 'reference.wrench')
-    # The rotation's finiteness is part of its orthonormality check.
-    if state is None:
-        require_finite((p, twist, accel, wrench), _REFERENCE_FIELDS)
-    else:
-        require_finite((state[0], state[1], p, twist, accel, wrench),
-                       _STATE_FIELDS + _REFERENCE_FIELDS)
-    _check_orthonormal(R, 'reference.rotation', 1e-6)
-    axes = np.asarray(getattr(ref, 'motion_axes', None))
-    if axes.shape != (6,):
-        raise ValueError(f'reference.motion_axes must have shape (6,), got {axes.shape}')
-    if axes.dtype != bool:
-        axes = axes.astype(bool)
-    return p, R, twist, accel, wrench, axes
-
-
-def check_wrench(wrench, required=False):
-    """Validate a measured wrench ``[f; m]`` (world frame, applied to the environment).
-
-    Returns
-    -------
-    ndarray, shape (6,), or None
-        None when ``wrench`` is None and not ``required``.
-    """
-    if wrench is None:
-        if required:
-            raise ValueError('this law needs the measured wrench (6,), got None')
-        return None
-    return as_vector(wrench, 6, 'wrench')
-
-
 # ---------------------------------------------------------------- dynamics cache
 
 class TaskDynamics:
@@ -446,6 +231,7 @@ class TaskDynamics:
         self.task = task
         self.m = TASK_DIM[task]
         self.ee = robot.ee_frame_id
+        self.flange = robot.flange_frame_id
         self.lambda_eps = float(lambda_eps)
         self.damping = np.asarray(robot.damping, dtype=float).copy()
         n, m = self.n, self.m
@@ -647,6 +433,22 @@ class TaskDynamics:
             Jp = damped_pinv(self.J)
             return tau0 - self.J.T @ (Jp.T @ tau0)
         raise ValueError(f"projection must be 'dynamic' or 'kinematic', got '{projection}'")
+
+    def wrench_world(self, sensor_wrench):
+        """A sensor-frame wrench in world axes about the EE point, shape (6,), N and N m.
+
+        ``f_w = R_s f_s``, ``m_ee = R_s m_s + (p_s - p_ee) x f_w`` with the sensor (flange)
+        pose of this cycle's ``update`` (seed 002, 11.5; the frame of ``J``).
+
+        Parameters
+        ----------
+        sensor_wrench : ndarray, shape (6,)
+            ``[f; m]`` in the sensor frame, moment about the sensor origin.
+        """
+        self._need()
+        pin.updateFramePlacement(self.model, self.data, self.flange)
+        s = self.data.oMf[self.flange]
+        return transform_wrench(sensor_wrench, s.rotation, s.translation, self.p)
 
     def task_error(self, p_d, R_d):
         """Task error ``x_d - x`` of shape (m,): position, or position and SO(3) error."""

@@ -8,7 +8,7 @@ seed 000 (IV. task space control),
 so that, with an exact model, the task error obeys ``e'' + Kd e' + Kp e = 0`` per axis
 (``kp = w^2``, ``kd = 2 zeta w``: unit-mass error dynamics, seed 002 ch. 11.2.2.2). The
 position error is ``p_d - p`` (m) and the orientation error is the SO(3) rotation vector
-``log(R_d R^T)`` (rad, world frame; ``kinematics.so3_error``), never a difference of Euler
+``log(R_d R^T)`` (rad, world frame; ``spatial.so3_error``), never a difference of Euler
 angles. Tasks are 'position' (m = 3) or 'pose' (m = 6, ``[x y z rx ry rz]``), world-aligned
 at the EE point (Pinocchio LOCAL_WORLD_ALIGNED).
 
@@ -35,10 +35,12 @@ import math
 
 import numpy as np
 
-from .base import ControlLaw, JointReference
-from .kinematics import (as_vector, check_state, check_task_reference, check_wrench,
-                         damped_pinv, gain_vector, LAMBDA_EPS, PINV_EPS, shaped, so3_error,
-                         TaskDynamics)
+from ..design import DEFAULT_NATURAL_FREQUENCY, gains_from_natural_frequency
+from ..spatial import so3_error
+from .base import ControlLaw, JointReference, SensorWrench
+from .checks import (as_vector, check_state, check_task_reference, check_wrench, gain_vector,
+                     shaped)
+from .kinematics import damped_pinv, LAMBDA_EPS, PINV_EPS, TaskDynamics
 
 #: Null-space projections: dynamically consistent (default) or kinematic (for comparison).
 PROJECTIONS = ('dynamic', 'kinematic')
@@ -61,7 +63,8 @@ def _gain_property(name, size, cache, doc):
                     doc=doc + ' Read-only array: assign to change.')
 
 
-def pd_gains(m, kp=None, kd=None, natural_frequency=10.0, damping_ratio=1.0, what='task'):
+def pd_gains(m, kp=None, kd=None, natural_frequency=DEFAULT_NATURAL_FREQUENCY,
+             damping_ratio=1.0, what='task'):
     """Per-axis PD gains of unit-mass error dynamics.
 
     Explicit ``kp``/``kd`` win; otherwise ``kp = w^2`` and ``kd = 2 zeta w`` from
@@ -91,15 +94,18 @@ def pd_gains(m, kp=None, kd=None, natural_frequency=10.0, damping_ratio=1.0, wha
     zeta = gain_vector(damping_ratio, m, f'{what} damping_ratio')
     if kp is None:
         w = gain_vector(natural_frequency, m, f'{what} natural_frequency', allow_zero=False)
-        kp_v = w * w
+        kp_v, kd_v = gains_from_natural_frequency(w, zeta)
     else:
         kp_v = gain_vector(kp, m, f'{what} kp')
-    kd_v = 2.0 * zeta * np.sqrt(kp_v) if kd is None else gain_vector(kd, m, f'{what} kd')
-    return kp_v, kd_v
+        kd_v = 2.0 * zeta * np.sqrt(kp_v)
+    return kp_v, (kd_v if kd is None else gain_vector(kd, m, f'{what} kd'))
 
 
 class TaskLaw(ControlLaw):
     """Common machinery of the task-space, force and impedance laws.
+
+    ``update`` takes a ``TaskReference`` (``reference_kind = 'task'``) and, where it uses one, the
+    measured wrench world-aligned at the EE point or as a raw ``SensorWrench``.
 
     Parameters
     ----------
@@ -134,6 +140,8 @@ class TaskLaw(ControlLaw):
     command : ndarray, shape (n,)
         Last returned torque, N m.
     """
+
+    reference_kind = 'task'
 
     def __init__(self, robot, task='pose', *, posture_kp=None, posture_kd=None,
                  posture_frequency=5.0, posture_damping_ratio=1.0, projection='dynamic',
@@ -266,6 +274,15 @@ class TaskLaw(ControlLaw):
         self._t_prev = float(state.t)
         self._reset_integrators()
 
+    def hold_configuration(self, q):
+        """Hold ``q`` (rad, shape (n,)) in the null space while no ``posture`` is set.
+
+        ``reset`` holds the measured configuration; a restart that must not move the posture
+        (the control cycle's, after a wrench hold) gives the earlier one back with this.
+        """
+        self._hold = JointReference.hold(as_vector(q, self.n, 'q'))
+        self._posture_ff = None
+
     def _reset_integrators(self):
         """Zero the law's integrator state (subclasses)."""
 
@@ -320,6 +337,8 @@ class TaskLaw(ControlLaw):
         dt = t - self._t_prev
         self._t_prev = t
         self.dyn.update(q, dq)
+        if isinstance(w, SensorWrench):
+            w = self.dyn.wrench_world(w.wrench)
         tau = self._compute(dt, ref, w)
         self.command = tau
         return tau.copy()
@@ -332,7 +351,7 @@ class _TaskServo(TaskLaw):
     """Task-space PD(+I) servo shared by the two motion laws."""
 
     def __init__(self, robot, kp=None, kd=None, *, ki=0.0, i_max=math.inf,
-                 natural_frequency=10.0, damping_ratio=1.0, task='pose',
+                 natural_frequency=DEFAULT_NATURAL_FREQUENCY, damping_ratio=1.0, task='pose',
                  wrench_feedforward=False, **options):
         super().__init__(robot, task, **options)
         self._servo_gain = None
@@ -341,6 +360,11 @@ class _TaskServo(TaskLaw):
         self.i_max = gain_vector(i_max, self.m, 'i_max', allow_inf=True)
         self.wrench_feedforward = bool(wrench_feedforward)
         self.e_int = np.zeros(self.m)
+
+    @property
+    def uses_wrench(self):
+        """The measured wrench is used only as the ``wrench_feedforward`` term."""
+        return self.wrench_feedforward
 
     kp = _gain_property('kp', 'm', '_servo_gain', 'Task stiffness per axis, 1/s^2, shape (m,).')
     kd = _gain_property('kd', 'm', '_servo_gain', 'Task damping per axis, 1/s, shape (m,).')

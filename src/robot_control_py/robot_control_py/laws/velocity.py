@@ -70,13 +70,7 @@ class VelocityLaw(ControlLaw):
 
     def update(self, t, state, reference, wrench=None):
         """Return joint velocities, shape (n,), rad/s."""
-        if self._t_prev is None:
-            self.reset(state)
-        dt = float(t) - self._t_prev
-        if dt < 0.0:
-            raise ValueError(
-                f'time went backwards (dt = {dt} s); call reset(state) after a clock jump')
-        self._t_prev = float(t)
+        dt = self.advance(t, state)
         ff = reference.dq if self.feedforward else None
         return self.pid.compute(reference.q - state.q, None, dt, feedforward=ff)
 

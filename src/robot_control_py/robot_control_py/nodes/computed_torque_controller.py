@@ -18,7 +18,8 @@ can watch computed torque lose its exact linearisation (the sim is unchanged).
 
 from robot_control_py import names
 from robot_control_py.laws.joint_space import ComputedTorque, Feedforward, PDGravity
-from robot_control_py.nodes.controller_base import JointControllerNode, run
+from robot_control_py.nodes.joint_controller import JointControllerNode
+from robot_control_py.ros_env import run
 
 
 class ComputedTorqueController(JointControllerNode):
@@ -41,7 +42,8 @@ class ComputedTorqueController(JointControllerNode):
         '1/s^2, 1/s^3, 1/s); feedforward: M(q_d) ddq_d + h(q_d, dq_d), open loop; '
         'pd_gravity: Kp e + Kd edot + g(q) (gains in N m/rad, N m s/rad).')
     DEFAULT_GAINS = (400.0, 0.0, 40.0)
-    DEFAULT_NATURAL_FREQUENCY = 20.0
+    GAIN_KIND = {'computed_torque': 'acceleration', 'feedforward': None,
+                 'pd_gravity': 'torque'}
 
     def __init__(self, node_name=names.COMPUTED_TORQUE, **kwargs):
         super().__init__(node_name, **kwargs)
@@ -54,9 +56,11 @@ class ComputedTorqueController(JointControllerNode):
         if law == 'computed_torque':
             kp, ki, kd = self.gains(values, model, 'acceleration')
             self.check_ki(values, kp, ki, kd, 1.0, 0.0)
+            self.check_sampled(kp, kd, ki)
             return ComputedTorque(model.dyn, kp, kd, ki=ki, **self.servo_options(values))
         if law == 'pd_gravity':
             kp, _, kd = self.gains(values, model, 'torque')
+            self.check_sampled(kp, kd, 0.0, model.j_min)
             return PDGravity(model.dyn, kp, kd, gravity_compensation=True,
                              **self.servo_options(values, u_limit=model.robot.effort_limit,
                                                   integral=False))
@@ -65,7 +69,7 @@ class ComputedTorqueController(JointControllerNode):
 
 def main(args=None):
     """Entry point of ``ros2 run robot_control_py computed_torque_controller``."""
-    return run(ComputedTorqueController, args)
+    return run(ComputedTorqueController, args, name=names.COMPUTED_TORQUE)
 
 
 if __name__ == '__main__':

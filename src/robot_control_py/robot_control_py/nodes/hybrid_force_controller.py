@@ -33,9 +33,13 @@ import math
 import numpy as np
 
 from robot_control_py import names
-from robot_control_py.laws.force import constraint_from_normal, ForceControl, HybridMotionForce
-from robot_control_py.nodes.controller_base import run
-from robot_control_py.nodes.task_controller_base import TaskControllerNode
+from robot_control_py.design import force_loop_radius, sampled_velocity_pi_radius
+from robot_control_py.laws.force import (constraint_from_normal, ForceControl, HybridMotionForce,
+                                         I_MAX, K_DAMP, K_FI, K_FP)
+from robot_control_py.nodes.task_controller_base import (contact_specs, motion_gain_specs,
+                                                         TaskControllerNode)
+from robot_control_py.params import Float, FloatArray
+from robot_control_py.ros_env import run
 
 
 class HybridForceController(TaskControllerNode):
@@ -55,45 +59,67 @@ class HybridForceController(TaskControllerNode):
         '11.61), constraints from motion_axes or surface_normal; force: pure PI force control '
         'g(q) + J^T (F_d + k_fp F_e + k_fi int F_e - k_damp V) (MR 11.5).')
     USES_WRENCH = True
-    WRENCH_LAW_TYPES = (HybridMotionForce, ForceControl)
 
     def __init__(self, node_name=names.HYBRID_FORCE, **kwargs):
         super().__init__(node_name, **kwargs)
 
-    def declare_law_parameters(self):
+    @classmethod
+    def law_specs(cls, n):
         """Task, posture, motion gains, force gains and the constraint."""
-        super().declare_law_parameters()
-        self.declare_motion_gains()
-        p = self.params
-        p.declare_float_array(
-            'k_fp', [0.3], 0.0, 100.0,
-            'Proportional force gain per axis (dimensionless); < 1 against stiff contacts.',
-            lengths=(1, 3, 6), group='law')
-        p.declare_float_array(
-            'k_fi', [10.0], 0.0, 1e5,
-            'Integral force gain per axis, 1/s (removes the steady force error).',
-            lengths=(1, 3, 6), group='law')
-        p.declare_float_array(
-            'k_damp', [20.0, 20.0, 20.0, 1.0, 1.0, 1.0], 0.0, 1e5,
-            'Velocity damping of the force servo per axis, N s/m and N m s/rad (MR 11.5).',
-            lengths=(1, 3, 6), group='law')
-        p.declare_float_array(
-            'i_max', [5.0], 0.0, 1e6,
-            'Clamp of the force-error integral per axis, N s and N m s (anti-windup); '
-            '0 = no clamp.', lengths=(1, 3, 6), group='law')
-        p.declare_float_array(
-            'surface_normal', [0.0, 0.0, 0.0], -1e3, 1e3,
-            'hybrid: unit normal (world frame, any length) of a fixed contact surface, the '
-            'natural constraint n . v = 0 (e.g. [0.0, 0.0, 1.0] for a table); [0, 0, 0] = '
-            'take the constraints from the reference motion_axes instead.', lengths=(3,),
-            group='law')
+        return super().law_specs(n) + motion_gain_specs() + (
+            FloatArray('k_fp', [K_FP], 0.0, 100.0,
+                       'Proportional force gain per axis (dimensionless); < 1 against stiff '
+                       'contacts.', lengths=(1, 3, 6), group='law'),
+            FloatArray('k_fi', [K_FI], 0.0, 1e5,
+                       'Integral force gain per axis, 1/s (removes the steady force error).',
+                       lengths=(1, 3, 6), group='law'),
+            FloatArray('k_damp', K_DAMP, 0.0, 1e5,
+                       'Velocity damping of the force servo per axis, N s/m and N m s/rad '
+                       '(MR 11.5).', lengths=(1, 3, 6), group='law'),
+            FloatArray('i_max', [I_MAX], 0.0, 1e6,
+                       'Clamp of the force-error integral per axis, N s and N m s '
+                       '(anti-windup); 0 = no clamp.', lengths=(1, 3, 6), group='law'),
+            FloatArray('surface_normal', [0.0, 0.0, 0.0], -1e3, 1e3,
+                       'hybrid: unit normal (world frame, any length) of a fixed contact '
+                       'surface, the natural constraint n . v = 0 (e.g. [0.0, 0.0, 1.0] for a '
+                       'table); [0, 0, 0] = take the constraints from the reference '
+                       'motion_axes instead.', lengths=(3,), group='law'),
+            Float('friction_compensation', 1.0, 0.0, 2.0,
+                  'hybrid: feed the measured friction forward along the commanded motion, '
+                  'capped at this times the normal force (0 = MR 11.61 as it is).', group='law'),
+            Float('friction_time_constant', 0.01, 0.0, 1.0,
+                  'hybrid: low-pass time constant of the friction feed-forward, s.',
+                  group='law'),
+        ) + contact_specs()
 
     def _force_options(self, values, m):
         i_max = self.axis_vector(values, 'i_max', m)
-        return dict(k_fp=self.axis_vector(values, 'k_fp', m),
+        opts = dict(k_fp=self.axis_vector(values, 'k_fp', m),
                     k_fi=self.axis_vector(values, 'k_fi', m),
                     k_damp=self.axis_vector(values, 'k_damp', m),
                     i_max=np.where(i_max > 0, i_max, math.inf))
+        self._check_force_loop(opts['k_fp'], opts['k_fi'], opts['k_damp'])
+        return opts
+
+    def _check_force_loop(self, k_fp, k_fi, k_damp):
+        """Refuse force gains that make the sampled force loop unstable (MR 11.5).
+
+        Against a stiff contact ``e[k+1] = -k_fp e[k] - k_fi I[k]`` (``design.force_loop_radius``:
+        ``k_fp < 1`` without integral action); the velocity damping ``k_damp V`` acts on the
+        smallest apparent mass of its axis.
+        """
+        mass = self.model.task_mass_min
+        for i, axis in enumerate(names.TASK_AXES[:len(k_fp)]):
+            r = force_loop_radius(k_fp[i], k_fi[i], self.period)
+            if r >= 1.0:
+                raise ValueError(f'k_fp {k_fp[i]:g} and k_fi {k_fi[i]:g} on {axis} make the '
+                                 f'force loop unstable against a stiff contact (spectral '
+                                 f'radius {r:.3f} >= 1; MR 11.5: keep k_fp < 1)')
+            r = sampled_velocity_pi_radius(k_damp[i] / mass[i], 0.0, self.period)
+            if r >= 1.0:
+                raise ValueError(f'k_damp {k_damp[i]:g} on {axis} makes the velocity damping '
+                                 f'unstable at {1.0 / self.period:g} Hz for an apparent mass '
+                                 f'of {mass[i]:.3g} (spectral radius {r:.3f} >= 1)')
 
     def make_law(self, values, model):
         """Build the law named by ``values['law']`` (see the module docstring).
@@ -111,9 +137,13 @@ class HybridForceController(TaskControllerNode):
             constraint = constraint_from_normal(normal, values['task'])
         law = values['law']
         if law == 'force':
-            return ForceControl(model.robot, **opts)
+            return self.with_contact(ForceControl(model.robot, **opts), values,
+                                     normal if constraint is not None else None)
         if law == 'hybrid':
-            return HybridMotionForce(model.robot, kp, kd, constraint=constraint, **opts)
+            return self.with_contact(HybridMotionForce(
+                model.robot, kp, kd, constraint=constraint,
+                friction_compensation=float(values['friction_compensation']),
+                friction_time_constant=float(values['friction_time_constant']), **opts), values)
         raise ValueError(f'unknown law {law!r}')
 
     def make_fallback_law(self, values, model):
@@ -126,7 +156,7 @@ class HybridForceController(TaskControllerNode):
 
 def main(args=None):
     """Entry point of ``ros2 run robot_control_py hybrid_force_controller``."""
-    return run(HybridForceController, args)
+    return run(HybridForceController, args, name=names.HYBRID_FORCE)
 
 
 if __name__ == '__main__':

@@ -26,11 +26,15 @@ posture. Push the EE with ``/sim/apply_wrench`` to see the compliance
 (docs/task_controllers.md).
 """
 
+import numpy as np
+
 from robot_control_py import names
+from robot_control_py.design import DELAY_MARGIN_SHARE, pd_delay_margin
 from robot_control_py.laws.impedance import (CartesianImpedance, CartesianSpringDamper,
                                              JointImpedance)
-from robot_control_py.nodes.controller_base import run
-from robot_control_py.nodes.task_controller_base import TaskControllerNode
+from robot_control_py.nodes.task_controller_base import contact_specs, TaskControllerNode
+from robot_control_py.params import Bool, Float, FloatArray
+from robot_control_py.ros_env import run
 
 
 class ImpedanceController(TaskControllerNode):
@@ -50,50 +54,83 @@ class ImpedanceController(TaskControllerNode):
         "cartesian_inertia: target M_d e'' + D e' + K e = F_tip with the measured wrench "
         '(seed 003); joint: K_q (q_d - q) + D_q (dq_d - dq) + h + b dq on /joint_reference.')
     USES_WRENCH = True
-    WRENCH_LAW_TYPES = (CartesianImpedance,)
-    JOINT_LAW_TYPES = (JointImpedance,)
-    JOINT_LAWS = ('joint',)
 
     def __init__(self, node_name=names.IMPEDANCE, **kwargs):
         super().__init__(node_name, **kwargs)
 
-    def declare_law_parameters(self):
+    @classmethod
+    def law_specs(cls, n):
         """Task, posture, stiffness, damping, inertia and the joint-law gains."""
-        super().declare_law_parameters()
-        p = self.params
-        p.declare_float_array(
-            'stiffness', [800.0, 800.0, 800.0, 40.0, 40.0, 40.0], 0.0, 1e6,
-            'Cartesian stiffness K per axis, N/m and N m/rad: 1, 3 (position task) or 6 '
-            'values [x y z rx ry rz]; a push F deflects the EE by K^-1 F.',
-            lengths=(1, 3, 6), group='law')
-        p.declare_float_array(
-            'damping', [0.0], 0.0, 1e6,
-            'Cartesian damping D per axis, N s/m and N m s/rad; all zero (default) = derive '
-            'it from damping_ratio (cartesian: 2 zeta sqrt(K Lambda_ii(q)); cartesian_inertia: '
-            '2 zeta sqrt(K M_d)).', lengths=(1, 3, 6), group='law')
-        p.declare_float(
-            'damping_ratio', 1.0, 0.0, 20.0,
-            'Damping ratio zeta of the derived damping (every law; 1 = critical).',
-            group='law')
-        p.declare_float_array(
-            'inertia', [0.0], 0.0, 1e4,
-            'cartesian_inertia: target inertia M_d per axis, kg and kg m^2; all zero (default) '
-            '= the apparent mass 1 / (J M^-1 J^T)_ii at the activation.', lengths=(1, 3, 6),
-            group='law')
-        p.declare_float_array(
-            'joint_stiffness', [100.0], 0.0, 1e6,
-            'joint: stiffness K_q per joint, N m/rad (1 value or one per joint).',
-            group='law')
-        p.declare_float_array(
-            'joint_damping', [0.0], 0.0, 1e5,
-            'joint: damping D_q per joint, N m s/rad; all zero (default) = '
-            '2 zeta sqrt(K_q M_ii(q)).', group='law')
-        p.declare_bool(
-            'feedforward', False,
-            'Add the reference acceleration feedforward (cartesian: J^T Lambda (xdd_d - Jdot '
-            'dq); joint: M ddq_d) for tracking moving references; false = a pure '
-            'spring-damper around the reference (cartesian_inertia always uses xdd_d).',
-            group='law')
+        return super().law_specs(n) + (
+            FloatArray('stiffness', [800.0, 800.0, 800.0, 40.0, 40.0, 40.0], 0.0, 1e6,
+                       'Cartesian stiffness K per axis, N/m and N m/rad: 1, 3 (position task) '
+                       'or 6 values [x y z rx ry rz]; a push F deflects the EE by K^-1 F.',
+                       lengths=(1, 3, 6), group='law'),
+            FloatArray('damping', [0.0], 0.0, 1e6,
+                       'Cartesian damping D per axis, N s/m and N m s/rad; all zero (default) '
+                       '= derive it from damping_ratio (cartesian: 2 zeta sqrt(K '
+                       'Lambda_ii(q)); cartesian_inertia: 2 zeta sqrt(K M_d)).',
+                       lengths=(1, 3, 6), group='law'),
+            Float('damping_ratio', 1.0, 0.0, 20.0,
+                  'Damping ratio zeta of the derived damping (every law; 1 = critical).',
+                  group='law'),
+            FloatArray('inertia', [0.0], 0.0, 1e4,
+                       'cartesian_inertia: target inertia M_d per axis, kg and kg m^2; all zero '
+                       '(default) = the apparent mass 1 / (J M^-1 J^T)_ii at the activation.',
+                       lengths=(1, 3, 6), group='law'),
+            FloatArray('joint_stiffness', [100.0], 0.0, 1e6,
+                       'joint: stiffness K_q per joint, N m/rad (1 value or one per joint).',
+                       lengths=(1, n), group='law'),
+            FloatArray('joint_damping', [0.0], 0.0, 1e5,
+                       'joint: damping D_q per joint, N m s/rad; all zero (default) = '
+                       '2 zeta sqrt(K_q M_ii(q)).', lengths=(1, n), group='law'),
+            Bool('feedforward', False,
+                 'Add the reference acceleration feedforward (cartesian: J^T Lambda (xdd_d - '
+                 'Jdot dq); joint: M ddq_d) for tracking moving references; false = a pure '
+                 'spring-damper around the reference (cartesian_inertia always uses xdd_d).',
+                 group='law'),
+        ) + contact_specs()
+
+    def ignored_parameters(self, values):
+        """The gains that ``values['law']`` does not use (name -> why)."""
+        law = values['law']
+        joint = ('joint_stiffness', 'joint_damping')
+        if law == 'joint':
+            why = 'law joint uses joint_stiffness and joint_damping'
+            return {k: why for k in ('stiffness', 'damping', 'inertia')}
+        out = {k: f'law {law} uses stiffness and damping (joint_* are for law joint)'
+               for k in joint}
+        if law == 'cartesian':
+            out['inertia'] = 'inertia is the target inertia of law cartesian_inertia only'
+        return out
+
+    def delay_tolerance(self, values, model):
+        """A share of the delay margin of the fastest axis of the law in use (issue 15).
+
+        Each axis is a mass-spring-damper: Cartesian axes with their smallest apparent mass
+        (or the target inertia), joints with their smallest inertia, as in
+        ``_check_impedance``. Under a loaded machine the sim applies commands late; past
+        this age it holds the arm instead of running a spring that the delay destabilises.
+        """
+        zeta = float(values['damping_ratio'])
+        if values['law'] == 'joint':
+            K = self.joint_vector(values, 'joint_stiffness')
+            mass = model.j_min
+            D = self.joint_vector(values, 'joint_damping')
+        else:
+            m = self.task_dim(values)
+            K = self.axis_vector(values, 'stiffness', m)
+            inertia = self.axis_vector(values, 'inertia', m)
+            mass = (inertia if values['law'] == 'cartesian_inertia' and inertia.any()
+                    else model.task_mass_min[:m])
+            D = self.axis_vector(values, 'damping', m)
+        if not D.any():
+            D = 2.0 * zeta * np.sqrt(K * mass)
+        live = (K > 0.0) | (D > 0.0)
+        if not live.any():
+            return 0.0
+        margin = pd_delay_margin(K[live] / mass[live], D[live] / mass[live])
+        return DELAY_MARGIN_SHARE * float(np.min(margin))
 
     def _cartesian_options(self, values):
         m = self.task_dim(values)
@@ -102,6 +139,25 @@ class ImpedanceController(TaskControllerNode):
                     damping=damping if damping.any() else None,
                     damping_ratio=float(values['damping_ratio']), task=values['task'],
                     **self.posture_options(values))
+
+    def _check_impedance(self, values, cartesian, inertia, joint_k, joint_d):
+        """Refuse stiffness and damping that make the sampled loop unstable.
+
+        A spring ``K`` and damper ``D`` on a mass ``m`` are the unit-mass gains ``K / m``,
+        ``D / m``: Cartesian axes with their smallest apparent mass (or the target inertia
+        ``M_d``), joints with their smallest inertia; derived damping is ``2 zeta sqrt(K m)``.
+        """
+        zeta = float(values['damping_ratio'])
+        m = len(cartesian['stiffness'])
+        mass = inertia if inertia.any() else self.model.task_mass_min[:m]
+        K = cartesian['stiffness']
+        D = cartesian['damping'] if cartesian['damping'] is not None else \
+            2.0 * zeta * np.sqrt(K * mass)
+        self.check_sampled(K, D, inertia=mass, labels=list(names.TASK_AXES[:m]),
+                           what='stiffness and damping')
+        j = self.model.j_min
+        Dq = joint_d if joint_d.any() else 2.0 * zeta * np.sqrt(joint_k * j)
+        self.check_sampled(joint_k, Dq, inertia=j, what='joint_stiffness and joint_damping')
 
     def make_law(self, values, model):
         """Build the law named by ``values['law']`` (see the module docstring).
@@ -116,13 +172,14 @@ class ImpedanceController(TaskControllerNode):
                              f'every axis, got {inertia.tolist()}')
         joint_stiffness = self.joint_vector(values, 'joint_stiffness')
         joint_damping = self.joint_vector(values, 'joint_damping')
+        self._check_impedance(values, cartesian, inertia, joint_stiffness, joint_damping)
         law = values['law']
         if law == 'cartesian':
-            return CartesianSpringDamper(model.robot, feedforward=bool(values['feedforward']),
-                                         **cartesian)
+            return self.with_contact(CartesianSpringDamper(
+                model.robot, feedforward=bool(values['feedforward']), **cartesian), values)
         if law == 'cartesian_inertia':
-            return CartesianImpedance(model.robot, inertia=inertia if inertia.any() else None,
-                                      **cartesian)
+            return self.with_contact(CartesianImpedance(
+                model.robot, inertia=inertia if inertia.any() else None, **cartesian), values)
         if law == 'joint':
             return JointImpedance(model.robot, joint_stiffness,
                                   joint_damping if joint_damping.any() else None,
@@ -137,7 +194,7 @@ class ImpedanceController(TaskControllerNode):
 
 def main(args=None):
     """Entry point of ``ros2 run robot_control_py impedance_controller``."""
-    return run(ImpedanceController, args)
+    return run(ImpedanceController, args, name=names.IMPEDANCE)
 
 
 if __name__ == '__main__':

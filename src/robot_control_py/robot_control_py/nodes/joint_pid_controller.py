@@ -22,7 +22,9 @@ import numpy as np
 from robot_control_py import names
 from robot_control_py.laws.joint_space import Feedforward, JointPID, PDGravity
 from robot_control_py.laws.velocity import VelocityLaw
-from robot_control_py.nodes.controller_base import JointControllerNode, run
+from robot_control_py.nodes.joint_controller import JointControllerNode
+from robot_control_py.params import Bool
+from robot_control_py.ros_env import run
 
 
 class JointPidController(JointControllerNode):
@@ -47,19 +49,21 @@ class JointPidController(JointControllerNode):
         'anti-windup); pd: Kp e + Kd edot (e_ss = Kp^-1 g); feedforward: M(q_d) ddq_d + '
         'h(q_d, dq_d), open loop; velocity_pi: joint velocities qd_d + Kp e + Ki int(e) '
         '(command_mode velocity).')
-    DEFAULT_GAINS = (100.0, 0.0, 10.0)
-    DEFAULT_NATURAL_FREQUENCY = 20.0
+    #: (kd 2 N m s/rad: 10 makes the wrist's 0.0067 kg m^2 unstable at 1 kHz in real time)
+    DEFAULT_GAINS = (100.0, 0.0, 2.0)
+    GAIN_KIND = {'pd_gravity': 'torque', 'pid': 'torque', 'pd': 'torque', 'feedforward': None,
+                 'velocity_pi': 'velocity'}
 
     def __init__(self, node_name=names.JOINT_PID, **kwargs):
         super().__init__(node_name, **kwargs)
 
-    def declare_law_parameters(self):
+    @classmethod
+    def law_specs(cls, n):
         """Gains and servo options, plus the velocity law's feed-forward switch."""
-        super().declare_law_parameters()
-        self.params.declare_bool(
+        return super().law_specs(n) + (Bool(
             'velocity_feedforward', True,
             'velocity_pi: add the reference velocity qd_d to the command (seed 002 11.3, '
-            'the preferred PI + feed-forward law).', group='law')
+            'the preferred PI + feed-forward law).', group='law'),)
 
     def make_law(self, values, model):
         """Build the law named by ``values['law']`` (see the module docstring)."""
@@ -69,6 +73,7 @@ class JointPidController(JointControllerNode):
             return Feedforward(model.dyn)
         if law == 'velocity_pi':
             kp, ki, _ = self.gains(values, model, 'velocity')
+            self.check_velocity_pi(kp, ki)
             opts = self.servo_options(values, integral=True)
             vmax = robot.velocity_limit
             return VelocityLaw(kp, ki, feedforward=bool(values['velocity_feedforward']),
@@ -79,6 +84,8 @@ class JointPidController(JointControllerNode):
         limit = robot.effort_limit
         if law == 'pid':
             self.check_ki(values, kp, ki, kd, model.j_eff, model.b_eff)
+        self.check_sampled(kp, kd, ki if law == 'pid' else 0.0, model.j_min)
+        if law == 'pid':
             return JointPID(kp, ki, kd, **self.servo_options(values, u_limit=limit))
         if law in ('pd', 'pd_gravity'):
             return PDGravity(model.dyn, kp, kd, gravity_compensation=law == 'pd_gravity',
@@ -88,7 +95,7 @@ class JointPidController(JointControllerNode):
 
 def main(args=None):
     """Entry point of ``ros2 run robot_control_py joint_pid_controller``."""
-    return run(JointPidController, args)
+    return run(JointPidController, args, name=names.JOINT_PID)
 
 
 if __name__ == '__main__':

@@ -33,8 +33,9 @@ from robot_control_py import names
 from robot_control_py.laws.kinematics import PINV_EPS
 from robot_control_py.laws.task_space import (OperationalSpace, PROJECTIONS,
                                               TaskSpaceInverseDynamics)
-from robot_control_py.nodes.controller_base import run
-from robot_control_py.nodes.task_controller_base import TaskControllerNode
+from robot_control_py.nodes.task_controller_base import motion_gain_specs, TaskControllerNode
+from robot_control_py.params import Float, FloatArray, String
+from robot_control_py.ros_env import run
 
 
 class TaskSpaceController(TaskControllerNode):
@@ -57,32 +58,28 @@ class TaskSpaceController(TaskControllerNode):
     def __init__(self, node_name=names.TASK_SPACE, **kwargs):
         super().__init__(node_name, **kwargs)
 
-    def declare_law_parameters(self):
+    @classmethod
+    def law_specs(cls, n):
         """Task, posture and damping parameters, motion gains, ki, i_max, pinv_eps."""
-        super().declare_law_parameters()
-        self.declare_motion_gains()
-        p = self.params
-        p.declare_float_array(
-            'ki', [0.0], 0.0, 1e8,
-            'Integral gain of the task servo per axis, 1/s^3 (both gain modes; 0 = none). '
-            'The error dynamics are then third order: ki at or above kd kp (Routh-Hurwitz, '
-            'seed 002) is refused.',
-            lengths=(1, 3, 6), group='law')
-        p.declare_float_array(
-            'i_max', [0.0], 0.0, 1e6,
-            'Clamp of the integrated task error per axis, m s and rad s (anti-windup); '
-            '0 = no clamp.', lengths=(1, 3, 6), group='law')
-        p.declare_float(
-            'pinv_eps', PINV_EPS, 1e-8, 1.0,
-            'inverse_dynamics: singularity damping of J^+ = J^T (J J^T)^-1; eigenvalues of '
-            'J J^T below pinv_eps (m^2) are filtered, so |J^+| <= 1/sqrt(pinv_eps).',
-            group='law')
-        p.declare_string(
-            'projection', 'dynamic',
-            'operational_space: null-space projection of the posture torque, dynamic '
-            '(I - J^T Jbar^T, dynamically consistent: the EE feels nothing) or kinematic '
-            '(I - J^T J^+T, leaks into the task; for comparison).', choices=PROJECTIONS,
-            group='law')
+        return super().law_specs(n) + motion_gain_specs() + (
+            FloatArray('ki', [0.0], 0.0, 1e8,
+                       'Integral gain of the task servo per axis, 1/s^3 (both gain modes; 0 = '
+                       'none). The error dynamics are then third order: ki at or above kd kp '
+                       '(Routh-Hurwitz, seed 002) is refused.', lengths=(1, 3, 6),
+                       group='law'),
+            FloatArray('i_max', [0.0], 0.0, 1e6,
+                       'Clamp of the integrated task error per axis, m s and rad s '
+                       '(anti-windup); 0 = no clamp.', lengths=(1, 3, 6), group='law'),
+            Float('pinv_eps', PINV_EPS, 1e-8, 1.0,
+                  'inverse_dynamics: singularity damping of J^+ = J^T (J J^T)^-1; eigenvalues '
+                  'of J J^T below pinv_eps (m^2) are filtered, so |J^+| <= 1/sqrt(pinv_eps).',
+                  group='law'),
+            String('projection', 'dynamic',
+                   'operational_space: null-space projection of the posture torque, dynamic '
+                   '(I - J^T Jbar^T, dynamically consistent: the EE feels nothing) or '
+                   'kinematic (I - J^T J^+T, leaks into the task; for comparison).',
+                   choices=PROJECTIONS, group='law'),
+        )
 
     def make_law(self, values, model):
         """Build the law named by ``values['law']`` (see the module docstring)."""
@@ -94,6 +91,7 @@ class TaskSpaceController(TaskControllerNode):
             i = int(np.flatnonzero((ki > 0) & (ki >= kd * kp))[0])
             raise ValueError(f'ki[{i}] = {ki[i]:g} is not below kd kp = {kd[i] * kp[i]:g}, the '
                              f'Routh-Hurwitz bound of the unit-mass error dynamics (seed 002)')
+        self.check_sampled(kp, kd, ki, labels=list(names.TASK_AXES[:m]), what='the task gains')
         opts = dict(ki=ki, i_max=np.where(i_max > 0, i_max, math.inf), task=values['task'],
                     **self.posture_options(values))
         law = values['law']
@@ -108,7 +106,7 @@ class TaskSpaceController(TaskControllerNode):
 
 def main(args=None):
     """Entry point of ``ros2 run robot_control_py task_space_controller``."""
-    return run(TaskSpaceController, args)
+    return run(TaskSpaceController, args, name=names.TASK_SPACE)
 
 
 if __name__ == '__main__':

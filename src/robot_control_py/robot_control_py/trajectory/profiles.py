@@ -29,69 +29,8 @@ import math
 import numpy as np
 
 from ..laws.base import JointReference, TaskReference
+from ..spatial import so3_exp, so3_log
 from .validation import TrajectoryError, check_duration
-
-
-# ---------------------------------------------------------------- SO(3)
-
-def hat(w):
-    """Return the skew-symmetric matrix ``[w]``, shape (3, 3), of ``w``, shape (3,)."""
-    return np.array([[0.0, -w[2], w[1]],
-                     [w[2], 0.0, -w[0]],
-                     [-w[1], w[0], 0.0]])
-
-
-def so3_exp(w):
-    """Rotation matrix of a rotation vector (Rodrigues, Modern Robotics 3.2.3).
-
-    Parameters
-    ----------
-    w : array_like, shape (3,)
-        Rotation vector (axis times angle), rad.
-
-    Returns
-    -------
-    ndarray, shape (3, 3)
-    """
-    w = np.asarray(w, dtype=float)
-    theta = float(np.linalg.norm(w))
-    W = hat(w)
-    if theta < 1e-8:
-        return np.eye(3) + W + 0.5 * W @ W
-    return (np.eye(3) + math.sin(theta) / theta * W
-            + (1.0 - math.cos(theta)) / theta ** 2 * W @ W)
-
-
-def so3_log(R):
-    """Rotation vector of a rotation matrix, angle in [0, pi].
-
-    Parameters
-    ----------
-    R : array_like, shape (3, 3)
-        Rotation matrix.
-
-    Returns
-    -------
-    ndarray, shape (3,)
-        Rotation vector ``w`` with ``so3_exp(w) == R``, rad.
-    """
-    R = np.asarray(R, dtype=float)
-    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin * axis
-    cos = 0.5 * (np.trace(R) - 1.0)
-    theta = math.atan2(float(np.linalg.norm(v)), cos)      # accurate at 0 and near pi
-    if theta < 1e-6:
-        return v * (1.0 + theta ** 2 / 6.0)
-    if theta < math.pi - 1e-3:
-        return theta / math.sin(theta) * v
-    # Near pi: sym(R) = cos I + (1 - cos) a a^T gives the axis; the sign comes from v.
-    c = math.cos(theta)
-    aa = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)
-    k = int(np.argmax(np.diag(aa)))
-    axis = aa[:, k] / math.sqrt(max(aa[k, k], 1e-300))
-    axis /= np.linalg.norm(axis)
-    if np.dot(axis, v) < 0.0:
-        axis = -axis
-    return theta * axis
 
 
 # ---------------------------------------------------------------- time scalings
@@ -679,12 +618,16 @@ class ViaPoints(JointSegment):
         Start and end velocities, rad/s (default zero).
     ddq0, ddq1 : array_like, shape (n,), optional
         Start and end accelerations for ``'quintic'``, rad/s^2 (default zero).
+    accelerations : array_like, shape (m, n), optional
+        Knot accelerations for ``'quintic'``, rad/s^2 (override the central differences
+        and ``ddq0``, ``ddq1``): each piece is then the quintic with the given position,
+        velocity and acceleration at both knots (C2 through the given values).
     """
 
     METHODS = ('cubic', 'quintic', 'spline')
 
     def __init__(self, times, positions, method='cubic', velocities=None,
-                 dq0=None, dq1=None, ddq0=None, ddq1=None):
+                 dq0=None, dq1=None, ddq0=None, ddq1=None, accelerations=None):
         if method not in self.METHODS:
             raise TrajectoryError(
                 f"via points: method must be one of {', '.join(self.METHODS)}, got '{method}'")
@@ -707,13 +650,21 @@ class ViaPoints(JointSegment):
             V = via_point_velocities(t, Q, dq0, dq1)
         self.method, self.times, self.positions, self.velocities = method, t, Q, V
         self.n, self.t0, self.duration = n, float(t[0]), float(t[-1] - t[0])
+        if accelerations is not None and method != 'quintic':
+            raise TrajectoryError(f"via points: knot accelerations need the quintic method, "
+                                  f"got '{method}'")
         if method == 'quintic':
-            A = np.zeros_like(Q)
-            A[1:-1] = (V[2:] - V[:-2]) / (t[2:] - t[:-2])[:, None]
-            if ddq0 is not None:
-                A[0] = ddq0
-            if ddq1 is not None:
-                A[-1] = ddq1
+            if accelerations is not None:
+                A = np.asarray(accelerations, dtype=float).reshape(t.size, n)
+                if not np.all(np.isfinite(A)):
+                    raise TrajectoryError('via points: knot accelerations must be finite')
+            else:
+                A = np.zeros_like(Q)
+                A[1:-1] = (V[2:] - V[:-2]) / (t[2:] - t[:-2])[:, None]
+                if ddq0 is not None:
+                    A[0] = ddq0
+                if ddq1 is not None:
+                    A[-1] = ddq1
             self.accelerations = A
             self.pieces = [Quintic(Q[k], Q[k + 1], t[k + 1] - t[k], V[k], V[k + 1],
                                    A[k], A[k + 1], t0=t[k]) for k in range(t.size - 1)]

@@ -19,8 +19,11 @@ Top level::
                                     #   joint: home | [q1 ... qn] (rad)
                                     #   task:  home | {position: [x y z], rpy: [r p y]}
     environment:                    # optional, for the launcher and the sim
-      surface: table                # none | table | wall (names.SURFACES)
-      surface_offset: 0.30          # table height z or wall position x, m
+      surface: table                # none | table | wall | plane (names.SURFACES)
+      surface_offset: 0.30          # table height z, wall position x, or n . x of the
+                                    # plane's points, m
+      surface_normal: [0, 0, 1]     # plane only: its normal (world, towards the robot)
+      surface_friction: 0.3         # Coulomb friction coefficient (>= 0; default 0)
       push: {time: 3.0, duration: 0.2, wrench: [0, 20, 0, 0, 0, 0]}
                                     # external wrench the sim applies (N, N m, world)
     segments: [...]                 # list, required, at least one
@@ -49,6 +52,8 @@ Joint segments (rad, rad/s, s)::
         - {time: 4.0, offsets: [...]}       # increasing; offsets are relative to the
                                             # segment's start position
                                             # optional velocities: [...] (all or none)
+                                            # optional accelerations: [...] (all or
+                                            # none, with velocities; method quintic)
 
 Task segments (world frame, m, rad, s; wrench = what the end effector applies
 to the environment, ``[fx fy fz mx my mz]`` in N and N m)::
@@ -86,7 +91,6 @@ line, figure eight) a short quintic brake brings the motion to rest first.
 """
 
 from dataclasses import dataclass, field
-import math
 import os
 import sys
 from typing import Any, List, Optional
@@ -96,9 +100,10 @@ import yaml
 
 from .. import names
 from ..laws.base import JointReference, RobotState, TaskReference
+from ..spatial import quaternion_matrix, rpy_matrix, so3_log
 from .profiles import (CartesianLine, Cubic, CubicScaling, FigureEight, Hold, JointBrake,
                        MultiSegment, Quintic, QuinticScaling, TaskBrake, TaskHold,
-                       Trapezoidal, TrapezoidalScaling, ViaPoints, so3_log)
+                       Trapezoidal, TrapezoidalScaling, ViaPoints)
 from .validation import (TrajectoryError, check_duration, check_joint_positions, check_times,
                          check_waypoints, robot_limits, validate_trajectory)
 
@@ -154,7 +159,7 @@ _REQUIRED = {
     'hold': ('duration',), 'step': ('duration',), 'cubic': ('duration',),
     'quintic': ('duration',), 'via_points': ('points',), 'figure_eight': ('a', 'b', 'period'),
 }
-_POINT_KEYS = {'time', 'positions', 'offsets', 'velocities'}
+_POINT_KEYS = {'time', 'positions', 'offsets', 'velocities', 'accelerations'}
 
 #: Defaults of the task trapezoidal profile: m/s, m/s^2, rad/s, rad/s^2.
 TASK_TRAPEZOID_DEFAULTS = {'v_max': 0.1, 'a_max': 0.5, 'w_max': 0.5, 'alpha_max': 2.0}
@@ -168,48 +173,6 @@ _AT_REST = 1e-9
 
 
 # ---------------------------------------------------------------- small parsers
-
-def rpy_matrix(rpy):
-    """Rotation matrix of roll-pitch-yaw angles (URDF/ROS: ``Rz(y) Ry(p) Rx(r)``).
-
-    Parameters
-    ----------
-    rpy : array_like, shape (3,)
-        Roll, pitch, yaw about the fixed world x, y, z axes, rad.
-
-    Returns
-    -------
-    ndarray, shape (3, 3)
-    """
-    r, p, y = (float(a) for a in rpy)
-    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
-                              math.cos(y), math.sin(y))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
-def quaternion_matrix(quaternion):
-    """Rotation matrix of a unit quaternion ``[x, y, z, w]`` (geometry_msgs order).
-
-    Parameters
-    ----------
-    quaternion : array_like, shape (4,)
-        Quaternion; normalised here.
-
-    Returns
-    -------
-    ndarray, shape (3, 3)
-    """
-    q = np.asarray(quaternion, dtype=float).reshape(4)
-    norm = np.linalg.norm(q)
-    if not (np.isfinite(norm) and norm > 1e-9):
-        raise TrajectoryError(f'quaternion [x, y, z, w] must be non-zero, got {q.tolist()}')
-    x, y, z, w = q / norm
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
 
 def _numbers(value, size, what):
     """Finite float array of ``value``; flattened to ``size`` values when given."""
@@ -365,7 +328,10 @@ def _rotation(spec, default):
     if given[0] == 'rpy':
         return rpy_matrix(_numbers(spec['rpy'], 3, 'rpy'))
     if given[0] == 'quaternion':
-        return quaternion_matrix(_numbers(spec['quaternion'], 4, 'quaternion'))
+        try:
+            return quaternion_matrix(_numbers(spec['quaternion'], 4, 'quaternion'))
+        except ValueError as err:
+            raise TrajectoryError(str(err)) from None
     R = _numbers(spec['rotation'], None, 'rotation')
     if R.shape != (3, 3):
         raise TrajectoryError(f'rotation must be a 3x3 matrix, got shape {R.shape}')
@@ -460,7 +426,7 @@ def _via_points(spec, q, dq, ddq, t, limits):
     if not isinstance(points, list) or not points:
         raise TrajectoryError("'points' must be a non-empty list of {time, positions}")
     names_ = limits.names if limits else None
-    rows, vels, times = [], [], []
+    rows, vels, accs, times = [], [], [], []
     for k, point in enumerate(points):
         if not isinstance(point, dict):
             raise TrajectoryError(f'point {k + 1} must be a mapping {{time, positions}}')
@@ -479,15 +445,23 @@ def _via_points(spec, q, dq, ddq, t, limits):
         if 'velocities' in point:
             vels.append(check_waypoints([point['velocities']], q.size,
                                         f'point {k + 1} velocities', names_, 'rad/s')[0])
+        if 'accelerations' in point:
+            accs.append(check_waypoints([point['accelerations']], q.size,
+                                        f'point {k + 1} accelerations', names_, 'rad/s^2')[0])
     if vels and len(vels) != len(points):
         raise TrajectoryError('give velocities for every point or for none')
+    if accs and (len(accs) != len(points) or not vels):
+        raise TrajectoryError('give accelerations for every point or for none, and with '
+                              'velocities')
     times = check_times(times, 'point')
     Q = np.array(rows)
     if limits is not None:
         check_joint_positions(Q, limits, 'point')
     V = np.vstack([dq, vels]) if vels else None
+    A = np.vstack([ddq, accs]) if accs else None
     return ViaPoints(np.concatenate([[t], t + times]), np.vstack([q, Q]),
-                     spec.get('method', 'cubic'), velocities=V, dq0=dq, ddq0=ddq)
+                     spec.get('method', 'cubic'), velocities=V, dq0=dq, ddq0=ddq,
+                     accelerations=A)
 
 
 def _task_segments(specs, start, t0, brake_acc):
@@ -676,6 +650,37 @@ class Scenario:
             raise TrajectoryError(f'scenario {self.name}: {err}') from None
 
 
+def check_environment(env):
+    """Check the contact entries of a scenario's ``environment`` mapping.
+
+    Parameters
+    ----------
+    env : dict
+        ``surface_offset`` (m), ``surface_normal`` (3 numbers, not all zero; a 'plane' needs
+        it) and ``surface_friction`` (>= 0) are checked when present.
+
+    Returns
+    -------
+    dict
+        ``surface``, ``surface_offset``, ``surface_normal`` (unit ndarray (3,) or None) and
+        ``surface_friction`` with their defaults filled in.
+    """
+    surface = env.get('surface', 'none')
+    out = {'surface': surface, 'surface_normal': None,
+           'surface_offset': _float(env, 'surface_offset', 0.0, positive=False),
+           'surface_friction': _float(env, 'surface_friction', 0.0, positive=False)}
+    if out['surface_friction'] < 0.0:
+        raise TrajectoryError(f"surface_friction must be >= 0, got {out['surface_friction']:g}")
+    if 'surface_normal' in env:
+        n = _numbers(env['surface_normal'], 3, 'surface_normal')
+        if not np.linalg.norm(n) > 1e-9:
+            raise TrajectoryError('surface_normal must not be zero')
+        out['surface_normal'] = n / np.linalg.norm(n)
+    elif surface == 'plane':
+        raise TrajectoryError("a 'plane' surface needs surface_normal: [nx, ny, nz]")
+    return out
+
+
 def parse_scenario(data, source='<scenario>'):
     """Check a scenario mapping (the loaded YAML) and return a :class:`Scenario`.
 
@@ -720,6 +725,10 @@ def parse_scenario(data, source='<scenario>'):
         fail('environment must be a mapping')
     if env.get('surface', 'none') not in names.SURFACES:
         fail(f"environment surface must be one of {', '.join(names.SURFACES)}")
+    try:
+        check_environment(env)
+    except TrajectoryError as err:
+        fail(str(err))
     segments = data['segments']
     if not isinstance(segments, list) or not segments:
         fail('segments must be a non-empty list')

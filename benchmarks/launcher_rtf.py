@@ -1,0 +1,140 @@
+#!/usr/bin/env python3
+"""Launcher real-time factor in lockstep, and the lockstep loops against the bare echo.
+
+One run measures, one after the other on the same machine (ratios in one run are what
+means something on a shared VM):
+
+* ``scripts/launch.py --lockstep`` of a scenario (default joint_step) with the full set of
+  nodes (sim, generator, all five controllers, recorder) as separate processes, and with
+  ``--one-process``: the real-time factor = sim seconds / wall seconds of the recorded
+  ``/joint_states`` from 0.2 s into the scenario to its end (their stamps against the
+  recorder's receive times in recording.mcap), median over ``--repeat`` runs;
+* the lockstep loop of ``ros_loops``: sim + joint_pid_controller across two processes and in
+  one process (single and events executors), in cycles per second;
+* the bare rclpy echo (``echo_node.py``) in the same arrangements: the floor.
+
+Prints one table and writes ``--json`` if given. Run ``scripts/setup.sh`` first (the
+launcher's children are the installed executables).
+
+    .venv/bin/python benchmarks/launcher_rtf.py --repeat 3
+"""
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import warnings
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, HERE)
+
+
+def launcher_rtf(scenario, one_process, duration=None, executor=None, launch=None,
+                 extra=()):
+    """One lockstep launcher run; return (real-time factor, wall s, sim s)."""
+    run_dir = tempfile.mkdtemp(prefix='rtf_')
+    cmd = [sys.executable, launch or os.path.join(ROOT, 'scripts', 'launch.py'), '--scenario',
+           scenario, '--lockstep', '--no-plots', '--quiet', '--run-dir', run_dir, *extra]
+    cmd += ['--one-process'] if one_process else []
+    cmd += ['--duration', str(duration)] if duration else []
+    cmd += ['--executor', executor] if executor else []
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f'launcher failed:\n{proc.stdout[-2000:]}')
+    with open(os.path.join(run_dir, 'results.json')) as f:
+        res = json.load(f)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', DeprecationWarning)
+        from mcap.reader import make_reader
+    stamps, wall = [], []
+    with open(os.path.join(run_dir, 'recording.mcap'), 'rb') as f:
+        reader = make_reader(f)
+        for _, channel, message in reader.iter_messages(topics=['/joint_states']):
+            data = message.data             # CDR: 4-byte header, then int32 sec, uint32 ns
+            sec = int.from_bytes(data[4:8], 'little', signed=True)
+            ns = int.from_bytes(data[8:12], 'little')
+            t = sec + ns * 1e-9
+            # from 0.2 s into the scenario (start-up and the hand-over excluded) to its end
+            if res['t_start'] + 0.2 <= t <= res['t_end'] + 1e-9:
+                stamps.append(t)
+                wall.append(message.log_time * 1e-9)
+    sim_s, wall_s = max(stamps) - min(stamps), max(wall) - min(wall)
+    return sim_s / wall_s, wall_s, sim_s
+
+
+def loops(duration=5.0):
+    """ros_loops' lockstep cycles/s and the echo floor, in one rclpy context."""
+    import rclpy
+    from rclpy.context import Context
+    import ros_loops
+    from common import ros_environment
+    from robot_control_py.ros_env import apply_localhost_only
+    env, _ = ros_environment(None)
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    log_dir = tempfile.mkdtemp(prefix='rtf_logs_')
+    out = {}
+    quiet = lambda *a: None       # noqa: E731
+    out['one_single'] = ros_loops.lockstep_one_process(duration, 'single', log=quiet)
+    out['one_events'] = ros_loops.lockstep_one_process(duration, 'events', log=quiet)
+    ctx = Context()
+    apply_localhost_only()
+    rclpy.init(context=ctx)
+    try:
+        out['cross'] = ros_loops.lockstep_cross(ctx, env, log_dir, duration=duration,
+                                                profile=False, log=quiet)
+        for where, kind in (('cross', 'single'), ('one', 'single'), ('one', 'events')):
+            out[f'echo_{where}_{kind}'] = ros_loops.pingpong(ctx, env, log_dir, where,
+                                                             'lockstep', duration, kind,
+                                                             log=quiet)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--scenario', default='joint_step')
+    p.add_argument('--duration', type=float, default=None, help='sim s (default: scenario)')
+    p.add_argument('--repeat', type=int, default=1, help='launcher runs per mode (median)')
+    p.add_argument('--no-loops', action='store_true', help='only the launcher runs')
+    p.add_argument('--json', help='write the figures here')
+    p.add_argument('--launch', action='append', default=[], metavar='PATH',
+                   help='another scripts/launch.py to measure beside this one (e.g. an older '
+                        'checkout; its nodes run from its source tree), repeatable')
+    args = p.parse_args(argv)
+    fig = {}
+    launchers = [None] + args.launch
+    for label, one in (('processes', False), ('one_process', True)):
+        for launch in launchers:
+            key = f'launcher_{label}' + (f' {launch}' if launch else '')
+            runs = [launcher_rtf(args.scenario, one, args.duration, launch=launch,
+                                 extra=['--from-source'] if launch else ())
+                    for _ in range(args.repeat)]
+            fig[key] = {'rtf': [r[0] for r in runs], 'wall_s': [r[1] for r in runs],
+                        'rtf_median': statistics.median(r[0] for r in runs)}
+            print(f'{key}: {args.scenario} lockstep, real-time factor '
+                  f'{fig[key]["rtf_median"]:.2f} (runs: {", ".join(f"{r[0]:.2f}" for r in runs)})',
+                  flush=True)
+    if not args.no_loops:
+        lp = loops()
+        fig['loops'] = lp
+        cross, echo = lp['cross']['cycles_per_s'], lp['echo_cross_single']['answers_per_s']
+        print(f'lockstep sim + joint_pid, two processes: {cross:,.0f} cycles/s; bare echo '
+              f'{echo:,.0f}/s; ratio {cross / echo:.2f}')
+        for kind in ('single', 'events'):
+            one = lp[f'one_{kind}']['cycles_per_s']
+            e = lp[f'echo_one_{kind}']['answers_per_s']
+            print(f'lockstep one process ({kind} executor): {one:,.0f} cycles/s; bare echo '
+                  f'{e:,.0f}/s; ratio {one / e:.2f}')
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(fig, f, indent=2, default=str)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,118 @@
+"""When the trajectory generator streams set-points, and what it says about it.
+
+The generator streams during a goal and for ``yield_after`` s of node time after it ends (also
+after start-up, once it holds the measured state, and after a sim reset's hold); then it
+yields: it publishes no set-point until the next goal, so a set-point published by anyone
+else on ``/joint_reference`` or ``/task_reference`` is not overridden (the controllers keep
+the last reference they took). A running FollowJointTrajectory goal keeps the stream on
+(its tolerances are checked at each set-point). Each start and stop of the stream is
+published, latched, on ``names.TRAJECTORY_STREAM`` (robot_interfaces_msgs/ReferenceStream):
+the stamps of the stream's first and last set-points, so that a controller that waits for the
+set-point of each state in lockstep (``reference_sync_period``) waits only while one comes.
+
+In ``sync_to_states`` mode the sim may publish the same state again (lockstep: nobody
+answered it, or a controller was just activated and subscribes only then); the generator then
+publishes that state's set-point again (``repeat``), since a controller that subscribed late
+may be waiting for it.
+"""
+
+import math
+
+import numpy as np
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+from robot_control_py import names
+from robot_control_py.conversions import set_stamp
+from robot_interfaces_msgs.msg import ReferenceStream
+
+
+class SetPointStream:
+    """The generator's stream state and its ``ReferenceStream`` messages.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The generator (creates the latched publisher).
+    period : float
+        s between set-points (1 / rate).
+    synchronized : bool
+        ``sync_to_states``.
+    yield_after : float
+        s of node time the hold is streamed after a goal ends; < 0: never yield.
+
+    Attributes
+    ----------
+    streaming : bool
+        Set-points are being published.
+    """
+
+    def __init__(self, node, period, synchronized, yield_after):
+        self.node = node
+        self.period = float(period)
+        self.synchronized = bool(synchronized)
+        self.yield_after = float(yield_after)
+        self.streaming = False
+        self._until = math.inf          # node time after which it yields
+        self._first = self._last = 0.0  # stamps of the stream's first and last set-points, s
+        self._sent = ()                 # (publisher, message) of the last set-point
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._pub = node.create_publisher(ReferenceStream, names.TRAJECTORY_STREAM, latched)
+
+    def goal(self, t_end):
+        """A goal (or a hold) was committed that ends at node time ``t_end`` (s)."""
+        self._until = t_end + self.yield_after if self.yield_after >= 0.0 else math.inf
+
+    def wants(self, t, stamp_s, keep=False):
+        """Publish the set-point of node time ``t`` stamped ``stamp_s`` (s)? ``keep``: stream
+        whatever the time (an action goal runs). Says when the stream starts or stops."""
+        if t > self._until + 1e-9 and not keep:
+            if self.streaming:
+                self.streaming = False
+                self._say()
+            return False
+        if not self.streaming:
+            self.streaming, self._first = True, stamp_s
+            self._say()
+        self._last = stamp_s
+        return True
+
+    def sent(self, *pairs):
+        """The set-point messages just published, as ``(publisher, message)`` pairs."""
+        self._sent = pairs
+
+    def repeat(self):
+        """Publish the last set-point messages again (a repeated state, sync_to_states)."""
+        if self.streaming:
+            for pub, msg in self._sent:
+                pub.publish(msg)
+
+    def _say(self):
+        msg = ReferenceStream(streaming=self.streaming, first=self._first,
+                              last=0.0 if self.streaming else self._last,
+                              period=self.period, synchronized=self.synchronized)
+        set_stamp(msg.header.stamp, max(self.node.get_clock().now().nanoseconds, 0))
+        self._pub.publish(msg)
+        what = (f'streaming set-points from t = {self._first:.3f} s' if self.streaming else
+                f'idle after the set-point of t = {self._last:.3f} s (yield_after '
+                f'{self.yield_after:g} s): set-points published by others are not '
+                'overridden')
+        self.node.get_logger().info(what)
+
+
+def stream_problem(kind, traj, limits, fk, with_task, dt=0.005):
+    """Why the controllers would refuse a set-point of ``traj`` ('' if they would not).
+
+    Samples the whole trajectory every ``dt`` s against ``limits`` (``ReferenceLimits``),
+    and for joint goals with ``with_task`` the task reference ``fk(ref)`` streamed with it.
+    """
+    task = kind == 'task' or with_task
+    times = np.append(np.arange(traj.t0, traj.t0 + traj.duration, dt), traj.t0 + traj.duration)
+    for t in times:
+        ref = traj.reference(t)
+        problem = limits.joint_problem(ref) if kind == 'joint' else ''
+        if not problem and task:
+            problem = limits.task_problem(ref if kind == 'task' else fk(ref))
+        if problem:
+            return (f'{t - traj.t0:.3f} s into the goal the set-point would be refused by '
+                    f'the controllers: {problem}')
+    return ''

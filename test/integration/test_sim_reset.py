@@ -1,0 +1,63 @@
+"""/sim/reset brings the sim, the controllers and the generator to one consistent state.
+
+The story (docs/sim.md, docs/trajectory.md): sim time goes on (the reset state is stamped
+one period after the last state); /sim/status counts ``resets`` and gives
+``last_reset_time``; the generator drops its goal (an action goal ends ABORTED) and holds
+the reset state; the active controller activates again and holds the reset state instead
+of pulling the arm back to the set-point streamed before the reset.
+"""
+
+import numpy as np
+import pytest
+
+from robot_control_py import names
+from robot_control_py.model import load_robot
+from robot_control_py.testing import SimRig
+from robot_interfaces_msgs.srv import ResetSim
+from conftest import stamp
+
+pytestmark = pytest.mark.ros
+
+HOME = load_robot('panda').home.copy()
+#: Where the goal goes (a motion of every joint by 0.25-0.4 rad in 1.5 s).
+AWAY = HOME + np.array([0.4, 0.3, -0.3, 0.35, 0.3, -0.3, 0.4])
+
+
+@pytest.mark.parametrize('controller', [names.JOINT_PID, names.TASK_SPACE])
+def test_reset_mid_motion_holds_the_reset_state(controller):
+    with SimRig(controllers=[controller], generator=True) as rig:
+        rig.run_for(0.05)
+        goal = rig.send_trajectory_goal([(1.5, AWAY)])
+        rig.run_for(0.7)
+        moved = np.abs(rig.q - HOME).max()
+        assert moved > 0.1, moved                     # well on the way to AWAY
+        res = rig.call(ResetSim, names.SRV_RESET, ResetSim.Request(configuration='home'))
+        assert res.success, res.message
+        rig.run_until(goal.done, timeout=0.5)
+        assert goal.done and not goal.succeeded
+        assert 'reset' in goal.error_string, goal.error_string
+        rig.run_for(1.0)
+        status = rig.status[-1]
+        assert status.resets == 1
+        all_stamps = np.array([stamp(m) for m in rig.states])
+        assert np.all(np.diff(all_stamps) >= 0)                 # sim time never goes back
+        # A lockstep sim says a state again when nobody answered it for 0.5 s (load).
+        first = np.concatenate(([True], np.diff(all_stamps) > 0))
+        states = [m for m, keep in zip(rig.states, first) if keep]
+        all_stamps = all_stamps[first]
+        k = int(np.flatnonzero(np.isclose(all_stamps, status.last_reset_time,
+                                          rtol=0, atol=1e-9))[0])
+        # The reset state is one period after the last state before it.
+        assert all_stamps[k] - all_stamps[k - 1] == pytest.approx(1e-3, abs=1e-9)
+        after = states[k:]
+        stamps = all_stamps[k:]
+        # The arm stays at the reset state (the old goal would pull it 0.3-0.4 rad away).
+        q = np.array([m.position for m in after])
+        assert np.abs(q - HOME).max() < 2e-3, np.abs(q - HOME).max()
+        # The generator holds it: every set-point after the reset is HOME at rest.
+        refs = [m for m in rig.joint_references if stamp(m) >= stamps[0] - 1e-9]
+        assert refs
+        np.testing.assert_allclose([m.points[0].positions for m in refs],
+                                   np.tile(HOME, (len(refs), 1)), atol=1e-12)
+        assert rig.controllers[controller].commanding
+        assert rig.generator.get_parameter('scenario').value == ''

@@ -1,0 +1,340 @@
+"""The control cycle without ROS: hand-over, holds, stale references, zero-order hold,
+wrench fallback, output checks and measurement (robot_control_py.cycle)."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robot_control_py.cycle import ControlCycle, HANDOVER_AGE, RATE_WINDOW, ReferenceSync
+from robot_control_py.laws.base import (ControlLaw, JointReference, RobotState, SensorWrench,
+                                        TaskReference)
+from robot_control_py.laws.force import HybridMotionForce
+from robot_control_py.laws.impedance import CartesianImpedance
+from robot_control_py.laws.joint_space import PDGravity
+from robot_control_py.laws.task_space import OperationalSpace
+from robot_control_py.metrics import RunningMetrics
+from robot_control_py.model import Dynamics, load_robot
+from robot_control_py.spatial import so3_error, transform_wrench
+
+DT = 1e-3
+
+
+@pytest.fixture(scope='module')
+def panda():
+    return load_robot('panda')
+
+
+@pytest.fixture(scope='module')
+def dyn(panda):
+    return Dynamics(panda)
+
+
+def state(panda, t, q=None, dq=None):
+    q = panda.home if q is None else q
+    return RobotState(t, np.array(q, dtype=float),
+                      np.zeros(panda.n) if dq is None else np.array(dq, dtype=float))
+
+
+def pd(dyn, kp=100.0, kd=10.0):
+    return PDGravity(dyn, kp, kd, gravity_compensation=True)
+
+
+class Constant(ControlLaw):
+    """Returns a fixed output and counts its updates."""
+
+    def __init__(self, u, output='effort'):
+        self.u, self.output, self.calls, self.resets = np.asarray(u, float), output, 0, 0
+
+    def reset(self, state):
+        self.resets += 1
+
+    def update(self, t, state, reference, wrench=None):
+        self.calls += 1
+        return self.u * (1.0 + self.calls * 1e-3)
+
+
+def test_activation_holds_the_measured_state_bumplessly(panda, dyn):
+    """No reference waiting: the first command is the law at zero error, g(q)."""
+    cyc = ControlCycle(pd(dyn), panda)
+    q = panda.home + 0.05
+    cyc.activate()
+    out = cyc.step(state(panda, 1.0, q))
+    np.testing.assert_allclose(out.command, dyn.gravity(q), atol=1e-12)
+    np.testing.assert_array_equal(cyc.handover_reference.q, q)
+    np.testing.assert_array_equal(out.error, np.zeros(panda.n))
+    assert cyc.cycles == 1
+
+
+def test_a_fresh_reference_is_handed_over_and_an_old_one_is_not(panda, dyn):
+    q_d = panda.home + 0.1
+    for age, handed in ((HANDOVER_AGE - 1e-3, True), (HANDOVER_AGE + 1e-3, False)):
+        cyc = ControlCycle(pd(dyn), panda)
+        cyc.observe(2.0)
+        cyc.offer(JointReference.hold(q_d))
+        cyc.observe(2.0 + age)
+        cyc.activate()
+        out = cyc.step(state(panda, 2.0 + age))
+        expected = q_d if handed else panda.home
+        np.testing.assert_allclose(cyc.handover_reference.q, expected)
+        np.testing.assert_allclose(out.reference, expected)
+
+
+def test_a_stale_reference_is_replaced_by_a_hold_of_the_measured_position(panda, dyn):
+    cyc = ControlCycle(pd(dyn), panda, reference_timeout=0.1)
+    cyc.activate()
+    cyc.step(state(panda, 0.0))
+    q_d = panda.home + 0.2
+    cyc.offer(JointReference.hold(q_d))
+    np.testing.assert_allclose(cyc.step(state(panda, 0.05)).reference, q_d)
+    q = panda.home + 0.01
+    out = cyc.step(state(panda, 0.2, q))           # 0.2 s after it arrived at t = 0
+    np.testing.assert_allclose(out.reference, q)
+    np.testing.assert_allclose(out.command, dyn.gravity(q), atol=1e-12)
+
+
+def test_zero_order_hold_runs_the_law_at_control_rate(panda):
+    law = Constant(np.ones(panda.n))
+    cyc = ControlCycle(law, panda, control_rate=100.0)
+    cyc.activate()
+    outs = [cyc.step(state(panda, k * DT)) for k in range(100)]
+    assert law.calls == 10                          # 100 Hz of 1 kHz states for 0.1 s
+    held = [o.held for o in outs]
+    assert held.count(False) == 10 and not held[0] and all(held[1:10])
+    np.testing.assert_array_equal(outs[5].command, outs[0].command)
+    assert not np.array_equal(outs[10].command, outs[0].command)
+
+
+def test_time_going_back_restarts_the_law_from_the_measured_state(panda, dyn):
+    law = Constant(np.zeros(panda.n))
+    cyc = ControlCycle(law, panda)
+    cyc.activate()
+    cyc.offer(JointReference.hold(panda.home + 0.3))
+    for k in range(5):
+        cyc.step(state(panda, 1.0 + k * DT))
+    assert law.resets == 1
+    cyc.step(state(panda, 0.5, panda.home + 0.02))       # a sim reset
+    assert law.resets == 2 and cyc.cycles == 1
+    np.testing.assert_allclose(cyc.reference.q, panda.home + 0.02)
+
+
+@pytest.mark.parametrize('bad', [np.full(7, np.nan), np.ones(6), np.array([np.inf] * 7)])
+def test_a_law_output_that_is_not_n_finite_numbers_is_refused(panda, bad):
+    cyc = ControlCycle(Constant(bad), panda)
+    cyc.activate()
+    with pytest.raises(ValueError, match='finite numbers'):
+        cyc.step(state(panda, 0.0))
+
+
+def test_outputs_are_clipped_at_the_limits_and_flagged(panda):
+    limit = panda.effort_limit
+    u = 2.0 * limit * np.array([1, -1, 0.1, 1, 0, 0, -0.1])
+    cyc = ControlCycle(Constant(u / 1.001), panda)
+    cyc.activate()
+    out = cyc.step(state(panda, 0.0))
+    np.testing.assert_allclose(out.command, np.clip(out.law_output, -limit, limit))
+    np.testing.assert_array_equal(out.saturated, np.abs(out.law_output) >= limit)
+    assert cyc.stats().saturation_fraction == 1.0
+    vel = ControlCycle(Constant(np.full(7, 100.0), output='velocity'), panda)
+    vel.activate()
+    np.testing.assert_allclose(vel.step(state(panda, 0.0)).command, panda.velocity_limit)
+
+
+def test_loop_rate_and_metrics_in_state_time(panda, dyn):
+    cyc = ControlCycle(pd(dyn), panda)
+    cyc.activate()
+    cyc.offer(JointReference.hold(panda.home + 0.01))
+    for k in range(RATE_WINDOW + 50):
+        out = cyc.step(state(panda, k * 2e-3))
+    st = cyc.stats()
+    assert st.loop_rate == pytest.approx(500.0, rel=1e-9)
+    assert st.cycles == RATE_WINDOW + 50
+    assert st.error_max == pytest.approx(0.01, rel=1e-9)
+    assert st.error_rms == pytest.approx(np.linalg.norm(out.error), rel=1e-9)
+
+
+def test_references_are_routed_by_the_law_kind(panda):
+    law = OperationalSpace(panda)
+    cyc = ControlCycle(law, panda)
+    posture = JointReference.hold(panda.home + 0.1)
+    assert cyc.offer(posture) == 'posture'
+    assert cyc.offer(TaskReference(position=np.zeros(3))) == 'reference'
+    joint = ControlCycle(Constant(np.zeros(7)), panda)
+    assert joint.offer(TaskReference(position=np.zeros(3))) == 'ignored'
+    assert joint.offer(posture) == 'reference'
+    # The posture reaches the law at the first cycle after the hand-over.
+    cyc.activate()
+    cyc.step(state(panda, 0.0))
+    cyc.offer(posture)
+    cyc.step(state(panda, DT))
+    np.testing.assert_array_equal(law.posture.q, posture.q)
+    assert cyc.posture is posture
+
+
+def test_task_measurement_reads_the_laws_own_kinematics(panda, dyn):
+    rng = np.random.default_rng(3)
+    law = OperationalSpace(panda)
+    cyc = ControlCycle(law, panda)
+    q, dq = panda.home + rng.normal(size=7) * 0.1, rng.normal(size=7) * 0.2
+    pose = dyn.ee_pose(panda.home)
+    ref = TaskReference(pose.translation + 0.02, pose.rotation, twist=np.full(6, 0.1))
+    cyc.activate()
+    cyc.offer(ref)
+    out = cyc.step(state(panda, 0.0, q, dq))
+    p = dyn.ee_pose(q)
+    np.testing.assert_allclose(out.error[:3], ref.position - p.translation, atol=1e-12)
+    np.testing.assert_allclose(out.error[3:], so3_error(ref.rotation, p.rotation), atol=1e-12)
+    np.testing.assert_allclose(out.error_rate, ref.twist - dyn.jacobian(q) @ dq, atol=1e-12)
+
+
+def test_the_sensor_wrench_reaches_the_law_in_world_axes_at_the_ee(panda, dyn):
+    """SensorWrench (flange frame) and the world-aligned vector give the same torque."""
+    q = panda.home + 0.1
+    pose = dyn.ee_pose(q)
+    ref = TaskReference(pose.translation, pose.rotation, wrench=np.array([0, 0, -5.0, 0, 0, 0]),
+                        motion_axes=np.array([1, 1, 0, 1, 1, 1], bool))
+    w_s = np.array([1.0, -2.0, 3.0, 0.1, 0.2, -0.3])
+    data = panda.model.createData()
+    pin.framesForwardKinematics(panda.model, data, q)
+    s, e = data.oMf[panda.flange_frame_id], data.oMf[panda.ee_frame_id]
+    w_world = transform_wrench(w_s, s.rotation, s.translation, e.translation)
+    taus = []
+    for w in (SensorWrench(w_s), w_world):
+        law = HybridMotionForce(panda)
+        law.reset(state(panda, 0.0, q))
+        taus.append(law.update(0.0, state(panda, 0.0, q), ref, w))
+    np.testing.assert_allclose(taus[0], taus[1], atol=1e-9)
+
+
+def test_without_the_wrench_the_cycle_holds_the_pose_and_resumes(panda, dyn):
+    """Missing: a quiet hold for wrench_timeout, then a counted hold with the fallback law; a
+    fresh wrench restarts the law; a stale one holds again."""
+    fallback = []
+
+    def make_fallback():
+        fallback.append(HybridMotionForce(panda))
+        return fallback[-1]
+
+    law = HybridMotionForce(panda)
+    cyc = ControlCycle(law, panda, wrench_timeout=0.01, fallback=make_fallback)
+    pose = dyn.ee_pose(panda.home)
+    cyc.offer(TaskReference(pose.translation + 0.05, pose.rotation))
+    cyc.activate()
+    for k in range(10):                              # within wrench_timeout: quiet
+        cyc.step(state(panda, k * DT))
+    assert not cyc.holding_without_wrench and cyc.wrench_holds == 0 and len(fallback) == 1
+    out = cyc.step(state(panda, 0.02))
+    assert cyc.holding_without_wrench and cyc.wrench_holds == 1
+    # The hold answers the measured pose (not the reference 5 cm away): only gravity.
+    np.testing.assert_allclose(out.command, dyn.gravity(panda.home), atol=1e-9)
+    cyc.set_wrench(np.zeros(6), 0.021)
+    cyc.step(state(panda, 0.021))
+    assert not cyc.holding_without_wrench
+    cyc.step(state(panda, 0.04))                     # the wrench is 19 ms old now
+    assert cyc.holding_without_wrench and cyc.wrench_holds == 2
+
+
+def test_restarts_after_wrench_holds_keep_the_hand_over_posture(panda):
+    """Issue 15's drift at rest: every restart of a wrench law (after a wrench hold, a gain
+    change) used to hold the configuration of that moment in the null space, so the posture
+    ratcheted along with whatever had moved the arm. It stays the hand-over's."""
+    fallbacks = []
+
+    def make_fallback():
+        fallbacks.append(OperationalSpace(panda))
+        return fallbacks[-1]
+
+    law = CartesianImpedance(panda, stiffness=500.0)
+    cyc = ControlCycle(law, panda, wrench_timeout=0.01, fallback=make_fallback)
+    cyc.activate()
+    cyc.set_wrench(np.zeros(6), 0.0)
+    cyc.step(state(panda, 0.0))
+    q1 = panda.home + np.array([0.05, -0.03, 0.04, 0.02, -0.05, 0.03, 0.06])
+    cyc.step(state(panda, 0.03, q1))                 # the wrench is 30 ms old: a hold at q1
+    assert cyc.holding_without_wrench
+    pull = fallbacks[0].posture_kp * (panda.home - q1)
+    np.testing.assert_allclose(fallbacks[0].posture_acceleration(), pull, atol=1e-9)
+    cyc.set_wrench(np.zeros(6), 0.031)
+    cyc.step(state(panda, 0.031, q1))                # fresh: the law restarts at q1
+    assert not cyc.holding_without_wrench and cyc.wrench_holds == 1
+    np.testing.assert_allclose(law.posture_acceleration(), law.posture_kp * (panda.home - q1),
+                               atol=1e-9)
+    stiffer = CartesianImpedance(panda, stiffness=800.0)
+    cyc.set_law(stiffer, restart=True)               # a gain change restarts it too
+    stiffer.update(0.031, state(panda, 0.031, q1), cyc.reference, np.zeros(6))
+    np.testing.assert_allclose(stiffer.posture_acceleration(),
+                               stiffer.posture_kp * (panda.home - q1), atol=1e-9)
+
+
+def test_a_new_law_keeps_the_posture_and_restarts_when_commanding(panda):
+    cyc = ControlCycle(OperationalSpace(panda), panda)
+    cyc.activate()
+    cyc.step(state(panda, 0.0))
+    posture = JointReference.hold(panda.home + 0.1)
+    cyc.offer(posture)
+    cyc.step(state(panda, DT))
+    new = OperationalSpace(panda, natural_frequency=30.0)
+    cyc.set_law(new, restart=True)
+    assert new.posture is not None and np.array_equal(new.posture.q, posture.q)
+    assert cyc.law is new
+
+
+def test_running_metrics_restart_when_the_error_changes_size():
+    m = RunningMetrics()
+    m.update(np.ones(7))
+    m.update(np.ones(7))
+    m.update(np.full(6, 2.0))
+    assert m.count == 1 and m.n == 6 and m.rms_norm == pytest.approx(np.sqrt(24.0))
+
+
+# -- lockstep input sync (ReferenceSync) -----------------------------------------------------
+
+P = 0.002       # the generator's period (500 Hz) against 1 kHz states
+
+
+def test_sync_before_the_generator_said_anything_waits_only_after_a_reference():
+    sync = ReferenceSync(P)
+    assert not sync.hold_back('s0', 0.0)             # no reference ever: answered at once
+    assert sync.arrived(0.0) is None
+    assert not sync.hold_back('s1', 0.001)           # the set-point of 0 still covers 1 ms
+    assert sync.hold_back('s2', 0.002)               # 2 ms: its set-point is due
+    assert sync.arrived(0.0) is None                 # a repeat: too old for the 2 ms state
+    assert sync.arrived(0.002) == 's2' and sync.waiting is None
+
+
+def test_sync_waits_for_the_first_set_point_of_a_stream_and_not_after_its_end():
+    sync = ReferenceSync(P)
+    assert sync.stream(0.010) is None                # streaming from 10 ms on
+    assert not sync.hold_back('s9', 0.009)           # before the stream: nothing to wait for
+    assert sync.hold_back('s10', 0.010)              # the stream's first set-point is due
+    assert sync.arrived(0.010) == 's10'
+    assert not sync.hold_back('s11', 0.011)
+    assert sync.hold_back('s12', 0.012)
+    assert sync.arrived(0.012) == 's12'
+    # The generator yielded after its set-point of 12 ms; before it says so, 14 ms waits ...
+    assert sync.hold_back('s14', 0.014) is True
+    assert sync.stream(0.010, 0.012) == 's14'        # ... and is released when it does
+    assert not sync.hold_back('s16', 0.016)          # idle: never waits
+    # A new stream from 20 ms: its states wait again, the old stamps count for nothing.
+    sync.stream(0.020)
+    assert sync.hold_back('s20', 0.020) and sync.arrived(0.020) == 's20'
+
+
+def test_sync_without_a_period_never_waits_for_references():
+    sync = ReferenceSync(0.0)
+    sync.stream(0.0)
+    sync.arrived(0.0)
+    assert not sync.hold_back('s', 1.0)
+
+
+def test_sync_waits_for_the_wrench_of_the_state_and_forget_drops_every_stamp():
+    sync = ReferenceSync(0.0)
+    sync.wrench = True
+    assert sync.hold_back('s0', 0.0)                 # no wrench yet
+    assert sync.wrench_arrived(0.0) == 's0'
+    assert sync.hold_back('s1', 0.001)               # the wrench of 0 is not the state's
+    assert sync.wrench_arrived(0.001) == 's1'
+    sync.wrench_arrived(0.002)                       # the wrench came first
+    assert not sync.hold_back('s2', 0.002)
+    sync.forget()
+    assert sync.latest is None and sync.latest_wrench is None and sync.waiting is None
+    assert sync.hold_back('s3', 0.003)
