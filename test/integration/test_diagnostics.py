@@ -162,7 +162,10 @@ def test_a_watchdog_hold_in_real_time_warns(sim_rig_factory):
     gravity = rig.sim.core.dyn.gravity(rig.q)
     pub.publish(JointCommand(controller='by_hand', mode=names.EFFORT,
                              data=[float(v) for v in gravity]))
-    # one command, then none: command_timeout (0.02 s) later the watchdog holds the arm
+    # one command, then none: command_timeout (0.02 s) later the watchdog holds the arm,
+    # by wall time, or by sim time where the machine stalled the loop and it caught up
     status = diag.wait_for('sim: commands', WARN)
-    assert 'watchdog safe hold' in status.message and 'no valid command' in status.message
+    assert 'watchdog safe hold' in status.message, status.message
+    assert ('no valid command' in status.message
+            or 's of sim time old' in status.message), status.message
     assert {kv.key: kv.value for kv in status.values}['watchdog holds'] == '1'

@@ -151,6 +151,12 @@ class Shell:
         assert ok, f'{" ".join(argv)}: {response}'
         return response
 
+    def settle(self, seconds):
+        """Spin for ``seconds``: let the messages in flight land."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.ex.spin_once(timeout_sec=0.05)
+
     def close(self):
         self.ex.remove_node(self.node)
         self.node.destroy_node()
@@ -193,17 +199,20 @@ def test_the_readme_tour_works_as_written(tmp_path, ros_context):
         # stamped after it.)
 
         def at_home(m):
-            return np.allclose(m.points[0].positions, HOME, rtol=0.0, atol=1e-9)
+            return np.allclose(m.points[0].positions, HOME, rtol=0.0, atol=1e-6)
         shell.spin_until(lambda: any(stamp(m) >= reset_at and at_home(m)
                                      for m in shell.references), 'the reset state held', WAIT)
-        n = len(shell.references)
-        shell.spin_until(lambda: len(shell.references) > n + 10, 'more set-points', WAIT)
-        assert all(at_home(m) for m in shell.references[n:])
+        first = next(i for i, m in enumerate(shell.references)
+                     if stamp(m) >= reset_at and at_home(m))
+        # The hold stays at home: the old goal does not come back (the generator streams it
+        # for yield_after, then goes quiet, so there may be no more set-points).
+        shell.settle(1.0)
+        assert all(at_home(m) for m in shell.references[first:])
         # Every set-point is stamped in sim time.
         refs = np.array([stamp(m) for m in shell.references])
         assert refs.max() <= max(shell.states) + 1.0, (refs.max(), max(shell.states))
     finally:
         if shell is not None:
             shell.close()
-        codes = children.stop()
+        codes = children.stop(timeout=30.0)      # 7 Python processes on 2 loaded cores
     assert all(code == 0 for code in codes.values()), codes

@@ -102,18 +102,23 @@ def test_every_loop_message_with_one_publisher_is_recorded(realtime_run):
 def test_every_control_cycle_has_its_command_and_its_state(realtime_run):
     run_dir, _ = realtime_run
     path = os.path.join(run_dir, 'recording.mcap')
-    states = [m for m in read(path, f'/{CONTROLLER}/controller_state') if m.active]
+    res = json.load(open(os.path.join(run_dir, 'results.json')))
+    eps = 1e-9                      # the window's edges are states' stamps
+
+    def in_window(m):
+        return res['t_start'] - eps <= stamp(m) <= res['t_end'] + eps
+    # The scenario's window: after t_end the launcher stops the run (a best-effort tail).
+    states = [m for m in read(path, f'/{CONTROLLER}/controller_state')
+              if m.active and in_window(m)]
     cycles = [m.cycles for m in states]
     # cycles counts 1, 2, 3, ... from each hand-over (a second one, if the controller had
     # to ask the sim again, starts at 1 again): a lost state is a jump forward
-    assert cycles[0] == 1 and len(cycles) > 100, cycles[:3]
+    assert len(cycles) > 100, len(cycles)
     jumps = [(a, b) for a, b in zip(cycles, cycles[1:]) if b != a + 1 and b != 1]
     assert not jumps, jumps
-    # a command of the same stamp for each state, up to the last state (a node stopped
-    # between its command and its state leaves one more command in the shutdown)
+    # a command of the same stamp for each state of the window
     answered = [stamp(m) for m in states]
-    commands = [stamp(c) for c in read(path, f'/{CONTROLLER}/commands')
-                if stamp(c) <= answered[-1]]
+    commands = [stamp(c) for c in read(path, f'/{CONTROLLER}/commands') if in_window(c)]
     assert commands == answered, (len(commands), len(answered))
 
 

@@ -142,15 +142,30 @@ def _run_steps(driver, count, timeout=30.0):
 
 
 # --------------------------------------------------------------------------- real time
-def test_real_time_states_names_order_rate_and_topics(executor):
+# The real-time tests judge the loop's rules (pacing, catch-up, watchdog clocks, pause), not
+# its speed: rates are benchmarks. Those that stall the loop run it at 250 Hz x 4 MuJoCo steps,
+# which a loaded 2-core VM keeps pace with; the rules are the same at any rate.
+SLOW = dict(state_rate=250.0)
+SLOW_PERIOD = 0.004
+
+
+def _sim_and_wall(sim):
+    with sim.lock:
+        return sim.core.t, time.monotonic()
+
+
+def test_real_time_states_names_order_pacing_and_topics(executor):
+    wall0 = time.monotonic()
     sim = _start(executor, lockstep=False)
     d = Driver(executor)
     d.wait_connected(sim)
-    assert d.spin_until(lambda: len(d.states) > 50)
-    t0, n0 = time.monotonic(), len(d.states)
-    d.spin_until(lambda: time.monotonic() - t0 > 1.0, timeout=1.5)
-    rate = (len(d.states) - n0) / (time.monotonic() - t0)
-    assert rate > 0.3 * 1000.0, f'{rate:.0f} Hz'             # loose: rates are benchmarks
+    ahead = []
+    # Paced by wall time: sim time (from 0 at the start) never runs ahead of it, beyond the
+    # period in progress; a catch-up after a stall may only close the gap.
+    d.spin_until(lambda: ahead.append(_sim_and_wall(sim)) or len(d.states) > 50 and
+                 time.monotonic() - wall0 > 1.0, timeout=10.0)
+    assert len(d.states) > 50 and ahead[-1][0] > ahead[0][0]
+    assert max(t - (w - wall0) for t, w in ahead) <= 0.001 + 1e-9
     msg = d.states[-1]
     assert list(msg.name) == list(sim.core.robot.joint_names)   # the URDF order
     assert list(msg.name) == [f'panda_joint{i}' for i in range(1, 8)]
@@ -159,39 +174,49 @@ def test_real_time_states_names_order_rate_and_topics(executor):
     np.testing.assert_allclose(_q(msg), sim.core.robot.home, atol=1e-9)
     np.testing.assert_allclose(np.array(msg.effort), sim.core.dyn.gravity(_q(msg)), atol=1e-6)
     stamps = [_stamp_ns(s) for s in d.states]
-    assert all(b - a >= 1_000_000 for a, b in zip(stamps, stamps[1:]))   # 1 ms sim periods
+    steps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert all(s > 0 and s % 1_000_000 == 0 for s in steps)   # whole 1 ms sim periods
     assert d.clock and d.wrenches and d.wrenches[-1].header.frame_id == names.FT_FRAME
     st = d.last_status(lambda s: s.achieved_rate > 0.0 and s.steps > 100, timeout=5.0)
     assert st.holding and not st.lockstep and st.target_rate == 1000.0
-    assert st.achieved_rate > 300.0 and st.real_time_factor > 0.3
+    # One window: the real-time factor is the achieved rate over the target rate.
+    assert st.real_time_factor == pytest.approx(st.achieved_rate / st.target_rate, rel=1e-9)
     assert d.active and d.active[-1].data == ME
+
+
+def _lag(sim, t0, wall0):
+    """Wall time minus sim time since (t0, wall0), s."""
+    t, wall = _sim_and_wall(sim)
+    return (wall - wall0) - (t - t0)
 
 
 @pytest.mark.parametrize('max_catch_up', [1.0, 0.01])
 def test_real_time_catches_up_after_a_stall_within_max_catch_up(executor, max_catch_up):
-    sim = _start(executor, lockstep=False, max_catch_up=max_catch_up)
+    sim = _start(executor, lockstep=False, max_catch_up=max_catch_up, **SLOW)
     stall = 0.3
     assert spin_until(executor, lambda: sim.core.t > 0.05)
     with sim.lock:                          # the loop cannot step: a stalled machine
         t0, wall0, overruns0 = sim.core.t, time.monotonic(), sim.overruns
         time.sleep(stall)
-    spin_until(executor, lambda: time.monotonic() - wall0 > stall + 0.3)
-    with sim.lock:
-        lag = (time.monotonic() - wall0) - (sim.core.t - t0)
-        overruns = sim.overruns - overruns0
     if max_catch_up > stall:
-        # The missed periods ran back to back: sim time is with wall time again.
-        assert overruns == 0 and lag < 0.15, (overruns, lag)
+        # The missed periods run back to back until sim time is with wall time again.
+        caught_up = spin_until(executor, lambda: _lag(sim, t0, wall0) < 2 * SLOW_PERIOD,
+                               timeout=5.0)
+        lag, overruns = _lag(sim, t0, wall0), sim.overruns - overruns0
+        assert caught_up and overruns == 0, (overruns, lag)
     else:
-        # Too far behind: the missed periods were skipped and counted.
-        assert overruns >= 1 and lag > stall - max_catch_up - 0.02, (overruns, lag)
+        # Too far behind: the missed periods were skipped and counted, never made up.
+        assert spin_until(executor, lambda: sim.overruns > overruns0, timeout=5.0)
+        spin_until(executor, lambda: time.monotonic() - wall0 > stall + 0.3)
+        lag = _lag(sim, t0, wall0)
+        assert lag > stall - max_catch_up - SLOW_PERIOD, lag
 
 
 def _zero_torque_through_a_catch_up(executor, max_age=0.0, **params):
     """Stall the real-time loop 0.3 s, send a zero torque for the sim's last state, let it
     catch up; return (sim time since that state, zero torque applied?) of each later state,
     and the statuses."""
-    sim = _start(executor, lockstep=False, max_catch_up=1.0, **params)
+    sim = _start(executor, lockstep=False, max_catch_up=1.0, **SLOW, **params)
     d = Driver(executor)
     d.wait_connected(sim)
     with sim.lock:                          # a stall: the loop cannot step
@@ -202,42 +227,47 @@ def _zero_torque_through_a_catch_up(executor, max_age=0.0, **params):
         last = Time(sec=last_ns // 1_000_000_000, nanosec=last_ns % 1_000_000_000)
         d.send(np.zeros(7), stamp=last, max_age=max_age)    # just in time for that state
         assert d.spin_until(lambda: sim._pending is not None)
-    # The sim runs the 300 missed periods back to back; the command arrived a few ms of wall
+    # The sim runs the 75 missed periods back to back; the command arrived a few ms of wall
     # time ago, but it answers a state that falls further back in sim time every period.
     # Not spinning meanwhile leaves the loop thread the interpreter, so the catch-up runs
     # well ahead of the wall-clock watchdog (the states wait in the reader's queue).
     time.sleep(0.3)
     d.spin_until(lambda: time.monotonic() - t_stall > 0.9)
-    # Sim time of each later state since the command's state (the writer keeps 10 states,
-    # so a burst reaches the test with gaps).
     after = [((_stamp_ns(s) - last_ns) * 1e-9, np.abs(np.array(s.effort)).max() < 1e-12)
              for s in d.states if _stamp_ns(s) > last_ns]
     return after, d.status
 
 
-def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(executor):
-    timeout = 0.05
-    after, status = _zero_torque_through_a_catch_up(executor, command_timeout=timeout)
+def _applied_for(after, limit):
+    """Assert the zero torque acted for ``limit`` of sim time past its state, then the hold.
+
+    The age is checked before each period, so the last state with the command applied is
+    at most one period past ``limit``, and the hold starts no earlier than ``limit``.
+    """
     zero = [t for t, z in after if z]
     held = [t for t, z in after if not z and t < 0.3]
     assert zero and held, after[:5]
-    # Applied for command_timeout of sim time (one period per state), then the safe hold,
-    # while the sim was still catching up (without the sim-time check: for all 0.3 s).
-    assert max(zero) <= timeout + 0.0015 and min(held) >= timeout - 0.0015, (zero, held[:3])
+    assert max(zero) <= limit + SLOW_PERIOD + 1e-6, (zero, held[:3])
+    assert min(held) >= limit - 1e-6, (zero, held[:3])
+
+
+def test_catching_up_holds_a_command_no_longer_than_command_timeout_of_sim_time(executor):
+    timeout = 0.05
+    after, status = _zero_torque_through_a_catch_up(executor, command_timeout=timeout)
+    # Applied for command_timeout of sim time, then the safe hold, while the sim was still
+    # catching up (without the sim-time check: for all 0.3 s).
+    _applied_for(after, timeout)
     assert any('catching up' in s.message for s in status), [s.message for s in status]
 
 
 def test_a_command_is_not_applied_beyond_its_max_age_of_sim_time(executor):
     """JointCommand.max_age (the delay the sender's gains tolerate) tightens command_timeout:
     the held command acts for max_age of sim time past its state, then the safe hold."""
-    max_age = 0.01
+    max_age = 0.012
     # command_timeout (also the wall-clock limit) far above max_age: only max_age can act.
     after, status = _zero_torque_through_a_catch_up(executor, max_age=max_age,
                                                     command_timeout=1.0)
-    zero = [t for t, z in after if z]
-    held = [t for t, z in after if not z and t < 0.3]
-    assert zero and held, after[:5]
-    assert max(zero) <= max_age + 0.0015 and min(held) >= max_age - 0.0015, (zero, held[:3])
+    _applied_for(after, max_age)
     assert any('JointCommand.max_age' in s.message for s in status), \
         [s.message for s in status]
 
@@ -255,7 +285,7 @@ def test_a_max_age_that_is_not_a_finite_number_at_least_0_is_rejected(executor):
 
 
 def test_watchdog_holds_the_arm_and_the_next_command_releases_it(executor):
-    sim = _start(executor, lockstep=False, command_timeout=0.05)
+    sim = _start(executor, lockstep=False, command_timeout=0.05, **SLOW)
     d = Driver(executor)
     dyn = sim.core.dyn
     # A gravity-compensating controller with a little damping.
@@ -283,24 +313,27 @@ def test_watchdog_holds_the_arm_and_the_next_command_releases_it(executor):
 
 
 def test_pause_single_step_and_resume(executor):
-    sim = _start(executor, lockstep=False)
+    sim = _start(executor, lockstep=False, **SLOW)
     d = Driver(executor)
     d.wait_connected(sim)
     assert not d.call(Trigger, names.SRV_STEP).success     # only while paused
     assert d.call(SetBool, names.SRV_PAUSE, data=True).success
     d.last_status(lambda s: s.paused)
-    d.spin_until(lambda: False, timeout=0.2)               # let in-flight messages land
-    n, t = len(d.states), sim.core.t
+    t = sim.core.t
+    t_ns = int(round(t * 1e9))
+    # The state of the paused time arrives (on a loaded machine after a while), none later.
+    assert d.spin_until(lambda: t_ns in d.stamps, timeout=10.0)
     d.spin_until(lambda: False, timeout=0.3)
-    assert len(d.states) == n and sim.core.t == t          # nothing moves while paused
+    assert sim.core.t == t and max(d.stamps) == t_ns       # nothing moves while paused
     r = d.call(Trigger, names.SRV_STEP)
     assert r.success, r.message
-    assert d.spin_until(lambda: len(d.states) == n + 1)
-    assert _t(d.states[-1]) == pytest.approx(t + 0.001, abs=1e-9)
-    d.spin_until(lambda: False, timeout=0.1)
-    assert len(d.states) == n + 1                          # exactly one period
+    stepped = t_ns + int(round(SLOW_PERIOD * 1e9))         # exactly one period
+    assert d.spin_until(lambda: stepped in d.stamps)
+    assert sim.core.t == pytest.approx(t + SLOW_PERIOD, abs=1e-9)
+    d.spin_until(lambda: False, timeout=0.2)
+    assert max(d.stamps) == stepped and sim.core.t == pytest.approx(t + SLOW_PERIOD, abs=1e-9)
     assert d.call(SetBool, names.SRV_PAUSE, data=False).success
-    assert d.spin_until(lambda: len(d.states) > n + 20)
+    assert d.spin_until(lambda: len([s for s in d.stamps if s > stepped]) > 20)
 
 
 # ---------------------------------------------------------------------------- lockstep

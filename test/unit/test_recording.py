@@ -103,6 +103,17 @@ def test_run_log_orders_samples_and_pads_bad_rows():
     assert log.sim_time == pytest.approx(0.003) and log.samples == 3
 
 
+def test_a_run_without_status_or_references_clips_to_empty_arrays():
+    """A recording that holds no /sim/status (the recorder found it late) still clips."""
+    log = rec.RunLog()
+    for k in range(5):
+        log.on_joint_state(joint_state(0.001 * (k + 1), [0.1 * k, 0.0]))
+    d = rec.clip(log.data(), 0.002, 0.004)
+    np.testing.assert_allclose(d.t, [0.002, 0.003, 0.004])
+    assert d.status_t.size == d.status_rtf.size == d.ref_t.size == d.wrench_t.size == 0
+    assert all(v.size == 0 for v in d.status.values())
+
+
 def test_run_log_uses_sim_time_for_wall_clock_stamps():
     log = rec.RunLog()
     log.on_clock(NS(clock=NS(sec=2, nanosec=500_000_000)))

@@ -356,7 +356,7 @@ def _sorted(t, *columns):
     """Sort samples by time and drop repeated stamps (keep the last)."""
     t = np.asarray(t, dtype=float)
     if t.size == 0:
-        return (t,) + columns
+        return (t,) + tuple(np.asarray(c) for c in columns)
     order = np.argsort(t, kind='stable')
     t = t[order]
     keep = np.append(np.diff(t) > 0, True)

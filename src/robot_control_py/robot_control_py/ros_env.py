@@ -1,6 +1,7 @@
 """Process environment for anything that touches ROS: localhost-only DDS by default."""
 
 import os
+import signal
 import sys
 
 from robot_control_py import names
@@ -46,6 +47,33 @@ def try_shutdown(context=None):
             raise
 
 
+class _SigintRecorder:
+    """Chained before rclpy's SIGINT handler (which calls the one installed before it):
+    true once SIGINT arrived. The previous handler still runs (KeyboardInterrupt)."""
+
+    def __init__(self):
+        self.got = False
+        self.previous = signal.getsignal(signal.SIGINT)
+        try:
+            signal.signal(signal.SIGINT, self)
+        except ValueError:                          # not the main thread: nothing to chain
+            self.previous = None
+
+    def __call__(self, signum, frame):
+        self.got = True
+        if callable(self.previous):
+            self.previous(signum, frame)
+        else:
+            raise KeyboardInterrupt
+
+    def __bool__(self):
+        return self.got
+
+    def restore(self):
+        if self.previous is not None and signal.getsignal(signal.SIGINT) is self:
+            signal.signal(signal.SIGINT, self.previous)
+
+
 def run(factory, args=None, name=None, executor=None):
     """The ``main()`` of every node executable: one exit convention.
 
@@ -75,10 +103,12 @@ def run(factory, args=None, name=None, executor=None):
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     label = name or getattr(factory, '__name__', 'node')
     apply_localhost_only()
+    interrupted = _SigintRecorder()
     try:
         rclpy.init(args=args)
     except RuntimeError as exc:          # RCLError, UnknownROSArgsError: bad --ros-args
         print(f'[{label}] bad command line: {exc}', file=sys.stderr, flush=True)
+        interrupted.restore()
         return 1
     node = None
     try:
@@ -96,8 +126,10 @@ def run(factory, args=None, name=None, executor=None):
         pass
     except Exception:                                # noqa: B902
         # SIGINT shuts the context down under a spinning executor; rclpy then sometimes
-        # raises RCLError ('context is not valid') instead: a normal exit, not a crash.
-        if rclpy.ok():
+        # raises RCLError ('context is not valid') instead, or, when the KeyboardInterrupt
+        # lands inside a message conversion, pybind11's RuntimeError ('Unable to convert
+        # call argument'): a normal exit, not a crash.
+        if rclpy.ok() and not interrupted:
             raise
     finally:
         if node is not None:
@@ -107,4 +139,5 @@ def run(factory, args=None, name=None, executor=None):
                 if rclpy.ok():
                     raise
         try_shutdown()
+        interrupted.restore()
     return getattr(node, 'exit_code', 0)
