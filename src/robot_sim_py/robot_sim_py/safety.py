@@ -178,18 +178,37 @@ class SafetyMonitor:
 
     def __init__(self, robot, limits):
         self.robot = robot
-        self.limits = limits
         self.model = robot.model
         self.data = robot.model.createData()
         self.ee = robot.ee_frame_id
         self.effort = robot.effort_limit.copy()
+        self._neg_effort = -self.effort
         self.damping = robot.damping.copy()
         self.brake = braking_deceleration(robot)
         self.names = robot.joint_names
+        self._jacobian_q, self._jacobian = None, None
+        self.limits = limits
+
+    @property
+    def limits(self):
+        """The :class:`SafetyLimits` checked."""
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits):
+        # The bounds are made once here, not every period.
+        self._limits = limits
+        self._speed_bound = PREDICTED_SPEED_TOLERANCE * limits.velocity
+        self._stop_upper = limits.upper - limits.position_margin
+        self._stop_lower = limits.lower + limits.position_margin
+        self._q_upper = limits.upper + limits.position_tolerance
+        self._q_lower = limits.lower - limits.position_tolerance
+        self._dq_bound = limits.velocity_tolerance * limits.velocity
+        self._two_brake = 2.0 * self.brake
 
     def predict(self, q, dq, tau, period):
         """``(q1, dq1)`` one period ahead under joint torque ``tau`` (clipped), rad, rad/s."""
-        tau = np.clip(tau, -self.effort, self.effort)
+        tau = np.minimum(np.maximum(tau, self._neg_effort), self.effort)
         ddq = pin.aba(self.model, self.data, q, dq, tau - self.damping * dq)
         dq1 = dq + period * ddq
         return q + period * dq1, dq1
@@ -202,15 +221,15 @@ class SafetyMonitor:
         """
         q1, dq1 = self.predict(q, dq, tau, period)
         lim = self.limits
-        over = np.abs(dq1) > PREDICTED_SPEED_TOLERANCE * lim.velocity
-        if speed and over.any():
-            j = int(np.argmax(np.abs(dq1) - lim.velocity))
-            return Violation(VELOCITY, self.names[j], float(abs(dq1[j])),
+        speed1 = np.abs(dq1)
+        if speed and np.count_nonzero(speed1 > self._speed_bound):
+            j = int(np.argmax(speed1 - lim.velocity))
+            return Violation(VELOCITY, self.names[j], float(speed1[j]),
                              float(lim.velocity[j]), True, t)
-        stop = q1 + dq1 * np.abs(dq1) / (2.0 * self.brake)
-        up = (dq1 > 0.0) & (stop > lim.upper - lim.position_margin)
-        down = (dq1 < 0.0) & (stop < lim.lower + lim.position_margin)
-        if up.any() or down.any():
+        stop = q1 + dq1 * speed1 / self._two_brake
+        up = (dq1 > 0.0) & (stop > self._stop_upper)
+        down = (dq1 < 0.0) & (stop < self._stop_lower)
+        if np.count_nonzero(up) or np.count_nonzero(down):
             j = int(np.flatnonzero(up | down)[0])
             bound = lim.upper[j] if up[j] else lim.lower[j]
             return Violation(POSITION, self.names[j], float(stop[j]), float(bound), True, t)
@@ -222,15 +241,15 @@ class SafetyMonitor:
     def check_state(self, q, dq, contact_force=0.0, t=0.0):
         """The violation in a measured state (the backstop), or None."""
         lim = self.limits
-        out = np.maximum(lim.lower - q, q - lim.upper)
-        if (out > lim.position_tolerance).any():
+        if np.count_nonzero(q > self._q_upper) or np.count_nonzero(q < self._q_lower):
+            out = np.maximum(lim.lower - q, q - lim.upper)
             j = int(np.argmax(out))
             bound = lim.upper[j] if q[j] > lim.upper[j] else lim.lower[j]
             return Violation(POSITION, self.names[j], float(q[j]), float(bound), False, t)
-        ratio = np.abs(dq) / lim.velocity
-        if (ratio > lim.velocity_tolerance).any():
-            j = int(np.argmax(ratio))
-            return Violation(VELOCITY, self.names[j], float(abs(dq[j])),
+        speed = np.abs(dq)
+        if np.count_nonzero(speed > self._dq_bound):
+            j = int(np.argmax(speed / lim.velocity))
+            return Violation(VELOCITY, self.names[j], float(speed[j]),
                              float(lim.velocity[j]), False, t)
         if contact_force > lim.max_contact_force:
             return Violation(CONTACT, '', float(contact_force), lim.max_contact_force, False, t)
@@ -240,9 +259,16 @@ class SafetyMonitor:
         return None
 
     def ee_speed(self, q, dq):
-        """Linear speed of the EE point, m/s."""
-        J = pin.computeFrameJacobian(self.model, self.data, q, self.ee, pin.LOCAL_WORLD_ALIGNED)
-        return float(np.linalg.norm(J[:3].dot(dq)))
+        """Linear speed of the EE point, m/s.
+
+        The Jacobian is kept for the last configuration: the next period's command check
+        starts from the state the last state check saw.
+        """
+        if self._jacobian_q is None or not np.array_equal(q, self._jacobian_q):
+            self._jacobian = pin.computeFrameJacobian(self.model, self.data, q, self.ee,
+                                                      pin.LOCAL_WORLD_ALIGNED)[:3]
+            self._jacobian_q = np.array(q, dtype=float)
+        return float(np.linalg.norm(self._jacobian.dot(dq)))
 
     def at_rest(self, dq, fraction=0.05):
         """True when every joint is slower than ``fraction`` of its velocity limit."""

@@ -285,6 +285,7 @@ class SimCore:
         self.stops = 0
         self._b = self.robot.damping.copy()
         self._limit = self.robot.effort_limit.copy()
+        self._neg_limit = -self._limit
         self._vlimit = self.robot.velocity_limit.copy()
         self._tool = m.body(names.TOOL_BODY).id
         self._tool_root = m.body_rootid[self._tool]
@@ -607,7 +608,7 @@ class SimCore:
             servo = (self._b + self.kv) * dq_cmd
         else:
             self._apply_bias_mode('effort')
-            d.ctrl[:] = np.clip(command, -limit, limit)
+            d.ctrl[:] = np.minimum(np.maximum(command, self._neg_limit), limit)
         self._peak_normal = self._peak_force = 0.0
         for _ in range(int(substeps)):
             if command is None:

@@ -22,7 +22,6 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
@@ -33,6 +32,7 @@ from std_msgs.msg import String as StringMsg
 from std_srvs.srv import SetBool, Trigger
 
 from robot_control_py import health, names
+from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import (command_data, fill_joint_state, fill_wrench_stamped,
                                           JointIndex, seconds_to_nanoseconds, set_stamp,
                                           stamp_nanoseconds, wrench_vector)
@@ -185,7 +185,7 @@ class _Command:
         self.origin_ns, self.max_age = origin_ns, max_age
 
 
-class SimNode(Node):
+class SimNode(LoopNode):
     """The simulated robot: publishes its state, applies the active controller's commands.
 
     Parameters

@@ -20,10 +20,10 @@ import threading
 import time
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from robot_control_py import conversions, health, names
+from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import JointIndex, stamp_seconds
 from robot_control_py.controller_model import ControllerModel
 from robot_control_py.cycle import ControlCycle, ReferenceSync
@@ -42,7 +42,7 @@ HOUSEKEEPING_PERIOD = 0.1
 INACTIVE_STATE_TICKS = 5
 
 
-class ControllerNode(Node):
+class ControllerNode(LoopNode):
     """Base of the controller nodes (see the module docstring).
 
     Parameters

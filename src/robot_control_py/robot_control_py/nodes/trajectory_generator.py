@@ -18,7 +18,6 @@ import functools
 import math
 
 import numpy as np
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -29,6 +28,7 @@ from robot_interfaces_msgs.msg import SimStatus, TaskReference as TaskReferenceM
 from robot_interfaces_msgs.srv import JointGoal, LoadScenario, PoseGoal
 
 from robot_control_py import names
+from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import (joint_state, joint_trajectory, JointIndex,
                                           ReferenceLimits, SimResets, quaternion_vector,
                                           seconds_to_nanoseconds, stamp_nanoseconds,
@@ -57,7 +57,7 @@ SYNC_TOLERANCE_NS = 1000
 CLOCK_MISMATCH = 10.0
 
 
-class TrajectoryGenerator(Node):
+class TrajectoryGenerator(LoopNode):
     """Streams joint and task set-points; see the module docstring.
 
     Parameters
