@@ -95,6 +95,57 @@ def loops(duration=5.0):
     return out
 
 
+#: Issue 15 item 2: the full launcher in lockstep, separate processes / one process.
+RTF_TARGET = {'processes': 1.0, 'one_process': 2.0}
+SCENARIOS = ('joint_step', 'cartesian_line', 'chalkboard')
+
+
+def run(quick, log, domain_id=None):
+    """Benchmark section 8: the full launcher in lockstep for each of ``SCENARIOS``, as
+    separate processes and with ``--one-process``; returns the runs and the targets."""
+    from common import ros_environment
+    env, domain = ros_environment(domain_id)
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    duration = 1.5 if quick else 3.0
+    log(f'  {", ".join(SCENARIOS)}: {duration:g} s of sim time each, all five controllers, '
+        f'the generator and the recorder; ROS_DOMAIN_ID {domain}')
+    runs = []
+    for scenario in SCENARIOS:
+        for mode in ('processes', 'one_process'):
+            rtf, wall, sim = launcher_rtf(scenario, mode == 'one_process', duration)
+            log(f'  [{scenario}, {mode}] real-time factor {rtf:.2f} ({sim:.2f} s of sim time '
+                f'in {wall:.1f} s of wall time)')
+            runs.append({'scenario': scenario, 'mode': mode, 'rtf': rtf, 'wall_s': wall,
+                         'sim_s': sim})
+    targets = [{'section': 'launcher', 'name': f'launcher lockstep joint_step, '
+                f'{r["mode"].replace("_", " ")}: real-time factor',
+                'target': f'>= {RTF_TARGET[r["mode"]]:g}', 'measured': r['rtf'], 'unit': '',
+                'floor': '-', 'passed': r['rtf'] >= RTF_TARGET[r['mode']]}
+               for r in runs if r['scenario'] == 'joint_step']
+    return {'runs': runs, 'duration_s': duration, 'targets': targets}
+
+
+def markdown(section, title, machine_line=()):
+    """The report's lines for section 8."""
+    from common import fmt
+    lines = ['', f'## {title}', '',
+             f'`scripts/launch.py --scenario S --lockstep --duration '
+             f'{section["duration_s"]:g}` with every node (sim, generator, all five '
+             'controllers; the recorder in the launcher), as separate processes and with '
+             '`--one-process`. Real-time factor: sim seconds over wall seconds of the '
+             'recorded /joint_states, from 0.2 s into the scenario to its end (start-up and '
+             'the hand-over excluded). Targets (joint_step): 1.0 in separate processes, 2.0 '
+             'in one process.']
+    lines += list(machine_line) + ['']
+    head = ['scenario', 'mode', 'real-time factor', 'sim s', 'wall s']
+    lines.append('| ' + ' | '.join(head) + ' |')
+    lines.append('|' + '|'.join('---' for _ in head) + '|')
+    for r in section['runs']:
+        lines.append(f'| {r["scenario"]} | {r["mode"].replace("_", " ")} | {fmt(r["rtf"])} | '
+                     f'{fmt(r["sim_s"])} | {fmt(r["wall_s"])} |')
+    return lines
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--scenario', default='joint_step')

@@ -16,6 +16,8 @@ Seven measurements (see docs/benchmarks.md for what each means and the latest nu
    state-to-command round trip the link adds (needs root and ``ip``; skipped otherwise).
 7. ``recording``: recording completeness of a real-time and a lockstep launcher run
    (recorded / expected per loop topic, largest gap; ``benchmarks/recording.py``).
+8. ``launcher``: the full launcher (every node) in lockstep, separate processes and one
+   process, per scenario: the real-time factor (``benchmarks/launcher_rtf.py``).
 
 This is not a test: it measures and reports (medians and ratios from one run; the machine
 is a noisy shared VM). Where a target is missed it profiles (cProfile for the pure parts,
@@ -53,10 +55,10 @@ from direct import target_row  # noqa: E402
 from robot_control_py.ros_env import apply_localhost_only  # noqa: E402
 
 SECTIONS = ('compute', 'realtime', 'lockstep', 'direct', 'fidelity', 'cross_host',
-            'recording')
+            'recording', 'launcher')
 #: Execution order: the pure measurements first, the ROS processes after.
 RUN_ORDER = ('compute', 'direct', 'fidelity', 'realtime', 'lockstep', 'cross_host',
-             'recording')
+             'recording', 'launcher')
 TITLES = {
     'compute': '1. Compute per control cycle (panda, no ROS)',
     'realtime': '2. Closed loop in real time at 1 kHz (separate processes)',
@@ -65,6 +67,7 @@ TITLES = {
     'fidelity': '5. Fidelity: measured response vs analytic prediction',
     'cross_host': '6. Two hosts: the loop across a network link vs loopback',
     'recording': '7. Recording completeness of launcher runs',
+    'launcher': '8. The full launcher in lockstep: real-time factor',
 }
 
 
@@ -206,6 +209,16 @@ def run_ros_sections(which, args, log):
                  'measured': cross['cycles_per_s'], 'unit': 'cycles/s',
                  'floor': f'{fmt(floors["cross", "single"]["answers_per_s"])} cycles/s',
                  'passed': cross['cycles_per_s'] >= ros_loops.LOCKSTEP_CROSS_TARGET}]
+            # Issue 15: the loops against the bare echo on the same arrangement, same run.
+            for label, got, floor in (
+                    ('across processes', cross, floors['cross', 'single']),
+                    ('one process (events executor)', one[1], floors['one', 'events'])):
+                ratio = got['cycles_per_s'] / floor['answers_per_s']
+                targets.append({'section': 'lockstep', 'name': f'lockstep {label} / bare '
+                                'echo, same arrangement', 'target': '>= 0.8 of the echo',
+                                'measured': ratio, 'unit': '',
+                                'floor': f'{fmt(floor["answers_per_s"])} cycles/s',
+                                'passed': ratio >= 0.8})
             out['lockstep'] = {'one_process': one, 'cross_process': cross,
                                'floors': [floors[k] for k in sorted(floors)],
                                'stale_installs': stale, 'targets': targets}
@@ -253,6 +266,9 @@ def run_sections(args, log):
             elif name == 'recording':
                 import recording
                 results[name] = recording.run(args.quick, log, args.domain_id)
+            elif name == 'launcher':
+                import launcher_rtf
+                results[name] = launcher_rtf.run(args.quick, log, args.domain_id)
             else:
                 ros = [s for s in ('realtime', 'lockstep') if s in which]
                 results.update(run_ros_sections(ros, args, log))
@@ -682,6 +698,10 @@ def write_markdown(path, report):
     if rec:
         import recording
         lines += recording.markdown(rec, TITLES['recording'], _machine_line(rec))
+    lau = res.get('launcher')
+    if lau:
+        import launcher_rtf
+        lines += launcher_rtf.markdown(lau, TITLES['launcher'], _machine_line(lau))
     with open(path, 'w') as fh:
         fh.write('\n'.join(lines) + '\n')
 
