@@ -48,11 +48,20 @@ def try_shutdown(context=None):
 
 
 class _SigintRecorder:
-    """Chained before rclpy's SIGINT handler (which calls the one installed before it):
-    true once SIGINT arrived. The previous handler still runs (KeyboardInterrupt)."""
+    """Installed before ``rclpy.init``, whose C handler calls it after its own: true once
+    SIGINT arrived.
+
+    Before rclpy handles signals it raises KeyboardInterrupt (Python's default). Once
+    ``handled_by_rclpy`` is set it only records: rclpy's handler shuts the context down and
+    the executor leaves its spin with ExternalShutdownException at a safe point, as on
+    SIGTERM. A KeyboardInterrupt raised anywhere instead lands inside rclpy's message
+    conversion (pybind11 turns it into RuntimeError) or half-way through a Task's
+    construction (whose ``__del__`` then prints a traceback).
+    """
 
     def __init__(self):
         self.got = False
+        self.handled_by_rclpy = False
         self.previous = signal.getsignal(signal.SIGINT)
         try:
             signal.signal(signal.SIGINT, self)
@@ -61,6 +70,8 @@ class _SigintRecorder:
 
     def __call__(self, signum, frame):
         self.got = True
+        if self.handled_by_rclpy:
+            return
         if callable(self.previous):
             self.previous(signum, frame)
         else:
@@ -110,6 +121,7 @@ def run(factory, args=None, name=None, executor=None):
         print(f'[{label}] bad command line: {exc}', file=sys.stderr, flush=True)
         interrupted.restore()
         return 1
+    interrupted.handled_by_rclpy = True
     node = None
     try:
         # The executor first: a signal that lands once the node is on the graph then finds
@@ -118,6 +130,8 @@ def run(factory, args=None, name=None, executor=None):
         try:
             node = factory()
         except (ValueError, TypeError, ParameterException) as exc:
+            if interrupted or not rclpy.ok():
+                return 0                # SIGINT or SIGTERM while the node was being built
             print(f'[{label}] cannot start: {exc}', file=sys.stderr, flush=True)
             return 1
         spinner.add_node(node)
@@ -125,10 +139,9 @@ def run(factory, args=None, name=None, executor=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:                                # noqa: B902
-        # SIGINT shuts the context down under a spinning executor; rclpy then sometimes
-        # raises RCLError ('context is not valid') instead, or, when the KeyboardInterrupt
-        # lands inside a message conversion, pybind11's RuntimeError ('Unable to convert
-        # call argument'): a normal exit, not a crash.
+        # SIGINT or SIGTERM shuts the context down under a spinning executor or a node
+        # being built; rclpy then sometimes raises RCLError ('context is not valid')
+        # instead of ExternalShutdownException: a normal exit, not a crash.
         if rclpy.ok() and not interrupted:
             raise
     finally:
