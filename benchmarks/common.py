@@ -55,6 +55,13 @@ def stats(values, scale=1.0):
             'max': float(v.max() * scale), 'n': int(v.size)}
 
 
+def markdown_table(header, rows):
+    """A markdown table (one string): ``header`` and ``rows`` of cells ('|' escaped)."""
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
+    lines += ['| ' + ' | '.join(str(c).replace('|', '\\|') for c in r) + ' |' for r in rows]
+    return '\n'.join(lines)
+
+
 def fmt(x, digits=3):
     """Compact number for tables ('-' for None/NaN)."""
     if x is None:

@@ -127,7 +127,7 @@ def run(quick, log, domain_id=None):
 
 def markdown(section, title, machine_line=()):
     """The report's lines for section 8."""
-    from common import fmt
+    from common import fmt, markdown_table
     lines = ['', f'## {title}', '',
              f'`scripts/launch.py --scenario S --lockstep --duration '
              f'{section["duration_s"]:g}` with every node (sim, generator, all five '
@@ -137,12 +137,10 @@ def markdown(section, title, machine_line=()):
              'the hand-over excluded). Targets (joint_step): 1.0 in separate processes, 2.0 '
              'in one process.']
     lines += list(machine_line) + ['']
-    head = ['scenario', 'mode', 'real-time factor', 'sim s', 'wall s']
-    lines.append('| ' + ' | '.join(head) + ' |')
-    lines.append('|' + '|'.join('---' for _ in head) + '|')
-    for r in section['runs']:
-        lines.append(f'| {r["scenario"]} | {r["mode"].replace("_", " ")} | {fmt(r["rtf"])} | '
-                     f'{fmt(r["sim_s"])} | {fmt(r["wall_s"])} |')
+    lines.append(markdown_table(
+        ['scenario', 'mode', 'real-time factor', 'sim s', 'wall s'],
+        [[r['scenario'], r['mode'].replace('_', ' '), fmt(r['rtf']), fmt(r['sim_s']),
+          fmt(r['wall_s'])] for r in section['runs']]))
     return lines
 
 

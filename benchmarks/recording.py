@@ -24,7 +24,7 @@ import sys
 import tempfile
 import time
 
-from common import fmt, ROOT, ros_environment
+from common import fmt, markdown_table, ROOT, ros_environment
 
 CONTROLLER = 'computed_torque_controller'
 LOOP_TOPICS = ('/joint_states', '/ft_sensor/wrench', '/clock', '/joint_reference',
@@ -151,7 +151,5 @@ def markdown(section, title, machine_line=()):
             rows.append([f'{r["mode"]} ({fmt(r["wall_s"])} s wall)', x['topic'],
                          f'{x["recorded"]:,}', '-' if x['expected'] is None
                          else f'{x["expected"]:,}', pct, fmt(x['largest_gap_ms'])])
-    lines.append('| ' + ' | '.join(head) + ' |')
-    lines.append('|' + '|'.join('---' for _ in head) + '|')
-    lines += ['| ' + ' | '.join(row) + ' |' for row in rows]
+    lines.append(markdown_table(head, rows))
     return lines

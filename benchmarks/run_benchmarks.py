@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmarks and the fidelity report: writes reports/benchmark.json and reports/benchmark.md.
 
-Seven measurements (see docs/benchmarks.md for what each means and the latest numbers):
+Eight measurements (see docs/benchmarks.md for what each means and the latest numbers):
 
 1. ``compute``: law compute per control cycle on the panda (median, p99) against the floor
    of the Pinocchio calls each law makes;
@@ -49,8 +49,9 @@ import traceback
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402  (puts the source tree on sys.path)
-from common import cold_calls, fmt, machine_busy, machine_facts, OtherWork, ros_environment, \
-    stale_installs, wait_until_quiet  # noqa: E402
+from common import cold_calls, fmt, machine_busy, machine_facts, OtherWork, \
+    ros_environment, stale_installs, wait_until_quiet  # noqa: E402
+from common import markdown_table as _table  # noqa: E402
 from direct import target_row  # noqa: E402
 from robot_control_py.ros_env import apply_localhost_only  # noqa: E402
 
@@ -299,12 +300,6 @@ def all_targets(results):
     for name in SECTIONS:
         out += results.get(name, {}).get('targets', [])
     return out
-
-
-def _table(header, rows):
-    lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
-    lines += ['| ' + ' | '.join(str(c).replace('|', '\\|') for c in r) + ' |' for r in rows]
-    return '\n'.join(lines)
 
 
 def _profile_md(title, prof):

@@ -185,6 +185,7 @@ class SafetyMonitor:
         self._neg_effort = -self.effort
         self.damping = robot.damping.copy()
         self.brake = braking_deceleration(robot)
+        self._two_brake = 2.0 * self.brake
         self.names = robot.joint_names
         self._jacobian_q, self._jacobian = None, None
         self.limits = limits
@@ -204,7 +205,6 @@ class SafetyMonitor:
         self._q_upper = limits.upper + limits.position_tolerance
         self._q_lower = limits.lower - limits.position_tolerance
         self._dq_bound = limits.velocity_tolerance * limits.velocity
-        self._two_brake = 2.0 * self.brake
 
     def predict(self, q, dq, tau, period):
         """``(q1, dq1)`` one period ahead under joint torque ``tau`` (clipped), rad, rad/s."""
