@@ -198,6 +198,9 @@ def test_the_readme_tour_works_as_written(tmp_path, ros_context):
         # (It learns of the reset from /sim/status: a few set-points of the old goal may be
         # stamped after it.)
 
+        # The generator holds the first state it takes stamped at or after the reset; on a
+        # loaded machine that is a few periods later, after the controller moved the arm a
+        # little (a run with 1e-9 rad here timed out under two busy loops).
         def at_home(m):
             return np.allclose(m.points[0].positions, HOME, rtol=0.0, atol=1e-6)
         shell.spin_until(lambda: any(stamp(m) >= reset_at and at_home(m)

@@ -108,12 +108,12 @@ def test_every_control_cycle_has_its_command_and_its_state(realtime_run):
     def in_window(m):
         return res['t_start'] - eps <= stamp(m) <= res['t_end'] + eps
     # The scenario's window: after t_end the launcher stops the run (a best-effort tail).
-    states = [m for m in read(path, f'/{CONTROLLER}/controller_state')
-              if m.active and in_window(m)]
+    active = [m for m in read(path, f'/{CONTROLLER}/controller_state') if m.active]
+    states = [m for m in active if in_window(m)]
     cycles = [m.cycles for m in states]
     # cycles counts 1, 2, 3, ... from each hand-over (a second one, if the controller had
     # to ask the sim again, starts at 1 again): a lost state is a jump forward
-    assert len(cycles) > 100, len(cycles)
+    assert active[0].cycles == 1 and len(cycles) > 100, (active[0].cycles, len(cycles))
     jumps = [(a, b) for a, b in zip(cycles, cycles[1:]) if b != a + 1 and b != 1]
     assert not jumps, jumps
     # a command of the same stamp for each state of the window
