@@ -100,7 +100,7 @@ def run(factory, args=None, name=None, executor=None):
     name : str, optional
         Label of the one-line error (default: the factory's name).
     executor : callable, optional
-        ``executor() -> rclpy.executors.Executor`` (default SingleThreadedExecutor).
+        ``executor() -> rclpy.executors.Executor`` (default ``executor.LoopExecutor``).
 
     Returns
     -------
@@ -111,7 +111,8 @@ def run(factory, args=None, name=None, executor=None):
     """
     import rclpy
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
+    from robot_control_py.executor import LoopExecutor
     label = name or getattr(factory, '__name__', 'node')
     apply_localhost_only()
     interrupted = _SigintRecorder()
@@ -126,7 +127,7 @@ def run(factory, args=None, name=None, executor=None):
     try:
         # The executor first: a signal that lands once the node is on the graph then finds
         # it whole (one built on a shut-down context fails half-made and rclpy prints that).
-        spinner = (executor or SingleThreadedExecutor)()
+        spinner = (executor or LoopExecutor)()
         try:
             node = factory()
         except (ValueError, TypeError, ParameterException) as exc:

@@ -233,9 +233,10 @@ class SimRig:
         (``names.TRAJECTORY``); they override the rig's defaults.
     cli_args : dict, optional
         Node name -> command-line arguments (``['--ros-args', '-r', 'a:=b']``).
-    executor : {'events', 'single'}
-        rclpy's EventsExecutor (default, the least overhead per lockstep period) or
-        SingleThreadedExecutor.
+    executor : {'events', 'single', 'loop'}
+        rclpy's EventsExecutor (default, the least overhead per lockstep period),
+        SingleThreadedExecutor, or ``executor.LoopExecutor`` (what the node executables
+        spin on).
     domain_id : int, optional
         Default: ``ROS_DOMAIN_ID`` if set, else a random private one.
     stall_timeout : float
@@ -311,12 +312,16 @@ class SimRig:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.experimental import EventsExecutor
+        from robot_control_py.executor import LoopExecutor
         unknown = [c for c in controllers if c not in names.CONTROLLERS]
         if unknown:
             raise ValueError(f"unknown controller(s) {', '.join(unknown)}; controllers: "
                              f"{', '.join(names.CONTROLLERS)}")
-        self.ex = (EventsExecutor(context=self.context) if executor == 'events'
-                   else SingleThreadedExecutor(context=self.context))
+        kinds = {'events': EventsExecutor, 'single': SingleThreadedExecutor,
+                 'loop': LoopExecutor}
+        if executor not in kinds:
+            raise ValueError(f"executor '{executor}': one of {', '.join(kinds)}")
+        self.ex = kinds[executor](context=self.context)
         self.sim = self._make(names.SIM_NODE, {'lockstep': self.lockstep}, params, cli_args)
         sync_period = 0.0
         if generator:

@@ -136,14 +136,15 @@ def make_nodes(plan, context):
 
 
 def make_executor(kind, context):
-    """An executor: 'events' (rclpy's EventsExecutor), 'multi' or 'single'."""
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    """An executor: 'events' (rclpy's EventsExecutor), 'multi' or 'single' (LoopExecutor)."""
+    from rclpy.executors import MultiThreadedExecutor
+    from robot_control_py.executor import LoopExecutor
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
     if kind == 'multi':
         return MultiThreadedExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
+    return LoopExecutor(context=context)
 
 
 def _spin(executor, stop, errors):

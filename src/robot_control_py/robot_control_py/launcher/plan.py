@@ -125,9 +125,10 @@ def _mode_flags(p):
     p.add_argument('--executor', choices=('events', 'single', 'multi'), default='events',
                    help="with --one-process, the executor of the run's nodes: events "
                         "(default: rclpy's EventsExecutor, the least overhead per message), "
-                        'single (SingleThreaded, every node with the launcher\'s own) or '
-                        'multi (MultiThreaded); the launcher\'s own node (the recorder) is '
-                        'on a SingleThreadedExecutor unless multi')
+                        'single (LoopExecutor, a SingleThreadedExecutor that keeps its wait '
+                        'set, every node with the launcher\'s own) or multi (MultiThreaded); '
+                        'the launcher\'s own node (the recorder) is on a LoopExecutor unless '
+                        'multi')
 
 
 def _output_flags(p):
