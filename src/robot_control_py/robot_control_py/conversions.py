@@ -24,6 +24,7 @@ environment (``laws.base``).
 
 from array import array
 from dataclasses import dataclass
+import struct
 
 import numpy as np
 import pinocchio as pin
@@ -263,6 +264,95 @@ def fill_joint_state(msg, state):
     msg.velocity = float_array(state.dq)
     msg.effort = float_array(state.tau)
     return msg
+
+
+# ---------------------------------------------------------------- serialised hot paths
+
+class _Cdr:
+    """A little-endian CDR body being laid out (XCDR1, what rmw_fastrtps serialises)."""
+
+    def __init__(self):
+        self.buf = bytearray(b'\x00\x01\x00\x00')          # encapsulation: CDR_LE
+
+    def align(self, n):
+        self.buf += bytes(-(len(self.buf) - 4) % n)
+
+    def u32(self, value):
+        self.align(4)
+        self.buf += struct.pack('<I', value)
+
+    def string(self, text):
+        data = text.encode() + b'\x00'
+        self.u32(len(data))
+        self.buf += data
+
+    def doubles(self, n, sequence=True):
+        """Room for ``n`` float64; return their offset."""
+        if sequence:
+            self.u32(n)
+        if n:
+            self.align(8)
+        offset = len(self.buf)
+        self.buf += bytes(8 * n)
+        return offset
+
+
+class SerializedWriter:
+    """Publish a fixed-layout message as bytes: the stamp and the float64 fields change.
+
+    rclpy's ``Publisher.publish(msg)`` converts the Python message field by field (the
+    joint names every time); ``Publisher.publish(bytes)`` hands over the serialised form.
+    The bytes equal ``rclpy.serialization.serialize_message`` of the same message
+    (test_conversions).
+
+    Attributes
+    ----------
+    fields : list of ndarray
+        Views into the buffer, shape (n,) float64 each: write them, then ``bytes()``.
+    """
+
+    def __init__(self, cdr, stamp_offset, offsets, sizes):
+        self._buf = cdr.buf
+        self._stamp = stamp_offset
+        self.fields = [np.frombuffer(self._buf, dtype='<f8', count=n, offset=o)
+                       for o, n in zip(offsets, sizes)]
+
+    @classmethod
+    def joint_state(cls, joint_names, frame_id=''):
+        """sensor_msgs/JointState with ``joint_names``: fields position, velocity, effort."""
+        cdr = _Cdr()
+        cdr.buf += bytes(8)                                  # header.stamp
+        cdr.string(frame_id)
+        cdr.u32(len(joint_names))
+        for name in joint_names:
+            cdr.string(name)
+        n = len(joint_names)
+        return cls(cdr, 4, [cdr.doubles(n) for _ in range(3)], [n] * 3)
+
+    @classmethod
+    def wrench_stamped(cls, frame_id):
+        """geometry_msgs/WrenchStamped: one field, [force; torque] (6,)."""
+        cdr = _Cdr()
+        cdr.buf += bytes(8)
+        cdr.string(frame_id)
+        return cls(cdr, 4, [cdr.doubles(6, sequence=False)], [6])
+
+    def bytes(self, t_ns):
+        """The message stamped ``t_ns`` (int ns) with the fields as they are now."""
+        sec, nsec = divmod(int(t_ns), 1_000_000_000)
+        struct.pack_into('<iI', self._buf, self._stamp, sec, nsec)
+        return bytes(self._buf)
+
+    def joint_state_bytes(self, state):
+        """A ``RobotState`` (model order, the names given) -> JointState bytes."""
+        q, dq, tau = self.fields
+        q[:], dq[:], tau[:] = state.q, state.dq, state.tau
+        return self.bytes(seconds_to_nanoseconds(state.t))
+
+    def wrench_bytes(self, wrench, t):
+        """``[f; m]`` (6,) stamped ``t`` s -> WrenchStamped bytes."""
+        self.fields[0][:] = wrench
+        return self.bytes(seconds_to_nanoseconds(t))
 
 
 # ---------------------------------------------------------------- reference limits

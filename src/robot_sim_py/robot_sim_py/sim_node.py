@@ -33,9 +33,9 @@ from std_srvs.srv import SetBool, Trigger
 
 from robot_control_py import health, names
 from robot_control_py.base_node import LoopNode
-from robot_control_py.conversions import (command_data, fill_joint_state, fill_wrench_stamped,
-                                          JointIndex, seconds_to_nanoseconds, set_stamp,
-                                          stamp_nanoseconds, wrench_vector)
+from robot_control_py.conversions import (command_data, JointIndex, seconds_to_nanoseconds,
+                                          SerializedWriter, set_stamp, stamp_nanoseconds,
+                                          wrench_vector)
 from robot_control_py.diagnostics import DiagnosticsPublisher
 from robot_control_py.model import robot_names
 from robot_control_py.params import Bool, Float, FloatArray, Int, ParameterTable, String
@@ -319,11 +319,9 @@ class SimNode(LoopNode):
         self.create_service(ApplyWrench, names.SRV_APPLY_WRENCH, self._on_apply_wrench)
         self.params.install(validate=self._validate_parameters, commit=self._commit_parameters)
 
-        # Preallocated messages: the loop only fills in numbers.
-        self._js = JointState()
-        self._js.name = list(self.core.joint_names)
-        self._ws = WrenchStamped()
-        self._ws.header.frame_id = names.FT_FRAME
+        # Preallocated and serialised: the loop only writes numbers into bytes.
+        self._js = SerializedWriter.joint_state(self.core.joint_names)
+        self._ws = SerializedWriter.wrench_stamped(names.FT_FRAME)
         self._clock_msg = Clock()
         self._robot_state = RobotStatePublisher(self, self.core.robot, p['tf_rate'],
                                                 seconds_to_nanoseconds(self.core.t))
@@ -942,8 +940,8 @@ class SimNode(LoopNode):
             self._states_sent += 1
         # The state first: it is what every controller answers (a force controller in
         # lockstep also waits for the wrench of the state's stamp, published right after).
-        self._js_pub.publish(fill_joint_state(self._js, s))
-        self._wrench_pub.publish(fill_wrench_stamped(self._ws, self.core.wrench(), s.t))
+        self._js_pub.publish(self._js.joint_state_bytes(s))
+        self._wrench_pub.publish(self._ws.wrench_bytes(self.core.wrench(), s.t))
         self._robot_state.update(ns, s.q)
         if self._publish_clock and self._periods % self._clock_divider == 0:
             set_stamp(self._clock_msg.clock, ns)
