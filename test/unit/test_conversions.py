@@ -185,3 +185,40 @@ def test_serialized_wrench_is_the_message_rclpy_would_send():
     for t, w in ((0.5, np.arange(6.0)), (7.001, -np.arange(6.0) * 1e3)):
         assert deserialize_message(writer.wrench_bytes(w, t), WrenchStamped) == \
             cv.fill_wrench_stamped(msg, w, t)
+
+
+def test_message_writer_controller_state_and_command():
+    """MessageWriter on the controllers' two per-cycle messages: strings, string and
+    float64 sequences, numbers, booleans; the variable fields written per call and the
+    others as laid out; the bytes deserialise to the message with those values."""
+    from rclpy.serialization import deserialize_message
+    from robot_interfaces_msgs.msg import ControllerState
+    rng = np.random.default_rng(3)
+    msg = ControllerState(controller='ctl', law='pd_gravity', active=True,
+                          command_mode='effort', axis_names=['x', 'y', 'z', 'rx', 'ry', 'rz'],
+                          joint_names=[f'j{i}' for i in range(7)], rejected_inputs=3,
+                          last_rejection='too fast', protective_stop=False)
+    for field, n in (('reference', 6), ('feedback', 6), ('error', 6), ('error_rate', 6),
+                     ('command', 7)):
+        setattr(msg, field, [0.0] * n)
+    variable = ('reference', 'feedback', 'error', 'error_rate', 'command', 'error_rms',
+                'error_max', 'saturation_fraction', 'loop_rate', 'cycles')
+    writer = cv.MessageWriter(msg, variable)
+    for k in range(3):
+        values = {f: rng.normal(size=len(getattr(msg, f))) for f in variable[:5]}
+        values.update(error_rms=rng.random(), error_max=rng.random(),
+                      saturation_fraction=0.25, loop_rate=999.5, cycles=10 ** 12 + k)
+        data = writer.bytes(5 * 10 ** 9 + k, **values)
+        for f, v in values.items():
+            setattr(msg, f, v.tolist() if isinstance(v, np.ndarray) else v)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 5, k
+        assert deserialize_message(data, ControllerState) == msg
+    cmd = JointCommand(controller='ctl', mode='velocity', name=['a', 'b'], data=[0.0, 0.0],
+                       token=2 ** 63 + 5, max_age=0.004)
+    writer = cv.MessageWriter(cmd, ['data'])
+    data = writer.bytes(7, data=[1.5, -2.5])
+    cmd.data, cmd.header.stamp.nanosec = [1.5, -2.5], 7
+    assert deserialize_message(data, JointCommand) == cmd
+    with pytest.raises(ValueError, match='not supported'):
+        from trajectory_msgs.msg import JointTrajectory
+        cv.MessageWriter(JointTrajectory())

@@ -211,6 +211,8 @@ class ControllerNode(LoopNode):
         self._state_out.controller = self.get_name()
         self._state_out.joint_names = list(self.joint_names)
         self._set_axis_names()
+        self._cmd_bytes = conversions.CommandBytes(self._cmd_msg)
+        self._state_bytes = conversions.ControllerStateBytes(self._state_out, self._fill_status)
 
     def _create_interfaces(self):
         # States, references and the wrench only while activating or commanding (LoopInputs).
@@ -451,16 +453,17 @@ class ControllerNode(LoopNode):
                 self._reject('joint_states', f'the law refused the state: {exc}')
                 return
             stamp = msg.header.stamp
-            self._cmd_pub.publish(conversions.fill_joint_command(
-                self._cmd_msg, stamp, self._command_mode, out.command))
+            self._cmd_pub.publish(self._cmd_bytes(conversions.stamp_nanoseconds(stamp),
+                                                  self._command_mode, out.command))
             self._answered += 1
             self._cycle_times.add(time.perf_counter() - t0)
             if self.cycle.cycles % self._divider == 0:
                 self._publish_state(stamp, out)
 
     def _publish_state(self, stamp, out):
-        self._state_pub.publish(conversions.fill_controller_state(
-            self._fill_status(self._state_out), stamp, out, self.cycle.stats()))
+        status = (self._law_name, self.commanding, self._command_mode, self.rejected_inputs,
+                  self.last_rejection, self.switching.sim_stopped, self._state_out.axis_names)
+        self._state_pub.publish(self._state_bytes(stamp, out, self.cycle.stats(), status))
 
     def _fill_status(self, s):
         s.law = self._law_name
