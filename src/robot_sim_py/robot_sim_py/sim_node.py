@@ -34,10 +34,10 @@ from std_srvs.srv import SetBool, Trigger
 from robot_control_py import health, names
 from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import (command_data, JointIndex, seconds_to_nanoseconds,
-                                          SerializedWriter, set_stamp, stamp_nanoseconds,
-                                          wrench_vector)
+                                          set_stamp, stamp_nanoseconds, wrench_vector)
 from robot_control_py.diagnostics import DiagnosticsPublisher
 from robot_control_py.model import robot_names
+from robot_control_py.serialized import SerializedWriter
 from robot_control_py.params import Bool, Float, FloatArray, Int, ParameterTable, String
 from robot_control_py.ros_env import run
 from robot_interfaces_msgs.msg import JointCommand, SimStatus

@@ -22,7 +22,7 @@ import time
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 
-from robot_control_py import conversions, health, names
+from robot_control_py import conversions, health, names, serialized
 from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import JointIndex, stamp_seconds
 from robot_control_py.controller_model import ControllerModel
@@ -211,8 +211,8 @@ class ControllerNode(LoopNode):
         self._state_out.controller = self.get_name()
         self._state_out.joint_names = list(self.joint_names)
         self._set_axis_names()
-        self._cmd_bytes = conversions.CommandBytes(self._cmd_msg)
-        self._state_bytes = conversions.ControllerStateBytes(self._state_out, self._fill_status)
+        self._cmd_bytes = serialized.CommandBytes(self._cmd_msg)
+        self._state_bytes = serialized.ControllerStateBytes(self._state_out, self._fill_status)
 
     def _create_interfaces(self):
         # States, references and the wrench only while activating or commanding (LoopInputs).

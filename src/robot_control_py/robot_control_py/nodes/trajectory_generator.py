@@ -29,11 +29,10 @@ from robot_interfaces_msgs.srv import JointGoal, LoadScenario, PoseGoal
 
 from robot_control_py import names
 from robot_control_py.base_node import LoopNode
-from robot_control_py.conversions import (joint_state, joint_trajectory, JointIndex,
-                                          ReferenceLimits, SimResets, quaternion_vector,
+from robot_control_py.conversions import (joint_state, JointIndex, ReferenceLimits,
+                                          SimResets, quaternion_vector,
                                           seconds_to_nanoseconds, stamp_nanoseconds,
-                                          stamp_seconds, task_reference_msg, wrench_vector,
-                                          xyz)
+                                          stamp_seconds, wrench_vector, xyz)
 from robot_control_py.laws.base import JointReference, RobotState
 from robot_control_py.model import Dynamics, load_robot
 from robot_control_py.nodes.follow_joint_trajectory import FollowJointTrajectoryServer
@@ -41,6 +40,7 @@ from robot_control_py.nodes.generator_specs import SPECS
 from robot_control_py.nodes.setpoint_stream import SetPointStream, stream_problem
 from robot_control_py.params import ParameterTable
 from robot_control_py.ros_env import run
+from robot_control_py.serialized import JointTrajectoryBytes, TaskReferenceBytes
 from robot_control_py.trajectory.goals import (implied_task_reference, joint_goal_specs,
                                                pose_goal_spec, robot_joint_limits)
 from robot_control_py.trajectory.profiles import Hold, MultiSegment
@@ -102,7 +102,8 @@ class TrajectoryGenerator(LoopNode):
         self._measured = None           # (q, dq), model order
         self._last_t = None
         self._next_progress = -math.inf
-        self._quat = None
+        self._joint_bytes = JointTrajectoryBytes(self.joint_names)
+        self._task_bytes = TaskReferenceBytes()
         self._sync = bool(self._p['sync_to_states'])
         self._state_time = None         # sync_to_states: (t, stamp) of the latest state
         self._published_ns = None       # sync_to_states: stamp of the last set-point, ns
@@ -467,7 +468,7 @@ class TrajectoryGenerator(LoopNode):
         ref = self._planners[self._active].reference(t)
         sent = []
         if self._active == 'joint':
-            sent.append((self._pub_joint, joint_trajectory(ref, self.joint_names, stamp)))
+            sent.append((self._pub_joint, self._joint_bytes(ref, stamp)))
             if self._p['publish_task_reference_for_joint_goals']:
                 sent.append((self._pub_task, self._task_msg(self._fk(ref), stamp)))
         else:
@@ -486,8 +487,7 @@ class TrajectoryGenerator(LoopNode):
         return float(min(max((t - traj.t0) / traj.duration, 0.0), 1.0))
 
     def _task_msg(self, ref, stamp):
-        msg, self._quat = task_reference_msg(ref, stamp, self._quat)
-        return msg
+        return self._task_bytes(ref, stamp)
 
 
 def main(args=None):

@@ -1,0 +1,261 @@
+"""Messages published as bytes: the CDR laid out once, the numbers written each period.
+
+rclpy's ``Publisher.publish(msg)`` converts a Python message field by field (joint names
+and strings every time, about 13-23 us a message here, more with cold caches);
+``Publisher.publish(bytes)`` hands the serialised form to rmw as it is. The loop nodes
+publish their per-period messages this way: the sim its JointState and WrenchStamped, the
+controllers their JointCommand and ControllerState, the generator its set-points.
+"""
+
+import re
+import struct
+
+import numpy as np
+
+from robot_control_py.conversions import (fill_controller_state, float_array,
+                                          joint_trajectory, NS_PER_S, seconds_to_nanoseconds,
+                                          stamp_nanoseconds, task_reference_msg)
+from robot_control_py.spatial import matrix_quaternion
+
+_SCALARS = {'boolean': ('<?', 1), 'octet': ('<B', 1), 'uint8': ('<B', 1), 'int8': ('<b', 1),
+            'int32': ('<i', 4), 'uint32': ('<I', 4), 'int64': ('<q', 8), 'uint64': ('<Q', 8),
+            'float': ('<f', 4), 'double': ('<d', 8)}
+
+
+_ARRAY = re.compile(r'^(\w+)\[(\d+)\]$')
+
+
+class MessageWriter:
+    """Publish a message as bytes, its layout fixed: only chosen numbers change per period.
+
+    rclpy's ``Publisher.publish(msg)`` converts the Python message field by field (names
+    and strings every time); ``Publisher.publish(bytes)`` hands over the serialised form.
+    ``MessageWriter`` lays out the little-endian CDR (XCDR1, what rmw_fastrtps sends) of a
+    message once, from an instance whose other fields hold their values, and leaves room
+    for the ``variable`` ones: ``header.stamp`` and float64 sequences or numeric fields,
+    by dotted path. The bytes deserialise to the message with those values
+    (test_conversions); make a new writer when another field changes.
+
+    Parameters
+    ----------
+    msg : rosidl message
+        Strings, numbers, nested messages, sequences of strings, numbers and messages, fixed
+        arrays of numbers; a sequence in ``variable`` keeps its length (an element of a
+        sequence of messages is ``path.i.field``).
+    variable : sequence of str
+        Paths of the fields given to ``bytes`` (``'header.stamp'`` is always one).
+
+    Attributes
+    ----------
+    views : dict
+        Path -> ndarray view into the buffer (float64 fields, shape (n,) or (1,)), or the
+        (offset, struct format) of another number.
+    """
+
+    def __init__(self, msg, variable=()):
+        self.variable = set(variable) | {'header.stamp'}
+        self._buf = bytearray(b'\x00\x01\x00\x00')      # encapsulation: CDR_LE
+        self._slots = {}
+        self._walk(msg, '')
+        self.views = {}
+        for path, (offset, fmt, n) in self._slots.items():
+            self.views[path] = (np.frombuffer(self._buf, '<f8', n, offset) if fmt == '<d'
+                                else (offset, fmt))
+
+    def _align(self, n):
+        self._buf += bytes(-(len(self._buf) - 4) % n)
+
+    def _put(self, fmt, size, value):
+        self._align(size)
+        self._buf += struct.pack(fmt, value)
+
+    def _string(self, text):
+        data = text.encode() + b'\x00'
+        self._put('<I', 4, len(data))
+        self._buf += data
+
+    def _walk(self, msg, prefix):
+        for name, kind in msg.get_fields_and_field_types().items():
+            path, value = prefix + name, getattr(msg, name)
+            if path == 'header.stamp':
+                self._align(4)
+                self._slots[path] = (len(self._buf), '<iI', 1)
+                self._buf += bytes(8)
+            elif '/' in kind and not kind.startswith('sequence'):
+                self._walk(value, path + '.')
+            elif kind == 'string':
+                self._string(value)
+            elif kind == 'sequence<string>':
+                self._put('<I', 4, len(value))
+                for text in value:
+                    self._string(text)
+            elif kind.startswith('sequence<') and '/' in kind:
+                self._put('<I', 4, len(value))
+                for i, item in enumerate(value):
+                    self._walk(item, f'{path}.{i}.')
+            elif _ARRAY.match(kind) and _ARRAY.match(kind)[1] in _SCALARS:
+                fmt, size = _SCALARS[_ARRAY.match(kind)[1]]
+                self._align(size)
+                self._buf += b''.join(struct.pack(fmt, v) for v in value)
+            elif kind.startswith('sequence<') and kind[9:-1] in _SCALARS:
+                fmt, size = _SCALARS[kind[9:-1]]
+                self._put('<I', 4, len(value))
+                if len(value):
+                    self._align(size)
+                if path in self.variable:
+                    if fmt != '<d':
+                        raise ValueError(f'{path}: only float64 sequences may vary')
+                    self._slots[path] = (len(self._buf), fmt, len(value))
+                self._buf += b''.join(struct.pack(fmt, v) for v in value)
+            elif kind in _SCALARS:
+                fmt, size = _SCALARS[kind]
+                self._align(size)
+                if path in self.variable:
+                    self._slots[path] = (len(self._buf), fmt, 1)
+                self._buf += struct.pack(fmt, value)
+            else:
+                raise ValueError(f'{path}: {kind} is not supported')
+
+    def bytes(self, stamp_ns, **values):
+        """The message stamped ``stamp_ns`` (int ns) with ``values`` (path -> number or
+        array; a path with ``__`` for ``.``); fields not given keep their last value."""
+        buf = self._buf
+        struct.pack_into('<iI', buf, self.views['header.stamp'][0],
+                         *divmod(int(stamp_ns), NS_PER_S))
+        for key, value in values.items():
+            view = self.views[key.replace('__', '.')]
+            if isinstance(view, tuple):
+                struct.pack_into(view[1], buf, view[0], value)
+            else:
+                view[:] = value
+        return bytes(buf)
+
+
+class SerializedWriter:
+    """The sim's two per-period messages as bytes (``MessageWriter``)."""
+
+    @staticmethod
+    def joint_state(joint_names, frame_id=''):
+        """sensor_msgs/JointState with ``joint_names`` (at least one)."""
+        from sensor_msgs.msg import JointState
+        msg = JointState()
+        msg.header.frame_id = frame_id
+        msg.name = list(joint_names)
+        msg.position = msg.velocity = msg.effort = [0.0] * len(msg.name)
+        return _JointStateWriter(msg, ('position', 'velocity', 'effort'))
+
+    @staticmethod
+    def wrench_stamped(frame_id):
+        """geometry_msgs/WrenchStamped."""
+        from geometry_msgs.msg import WrenchStamped
+        msg = WrenchStamped()
+        msg.header.frame_id = frame_id
+        return _WrenchWriter(msg, [f'wrench.{v}.{a}' for v in ('force', 'torque')
+                                   for a in 'xyz'])
+
+
+class _JointStateWriter(MessageWriter):
+    def joint_state_bytes(self, state):
+        """A ``RobotState`` (model order, the names given) -> JointState bytes."""
+        return self.bytes(seconds_to_nanoseconds(state.t), position=state.q,
+                          velocity=state.dq, effort=state.tau)
+
+
+class _WrenchWriter(MessageWriter):
+    _AXES = [f'wrench.{v}.{a}' for v in ('force', 'torque') for a in 'xyz']
+
+    def wrench_bytes(self, wrench, t):
+        """``[f; m]`` (6,) stamped ``t`` s -> WrenchStamped bytes."""
+        for path, value in zip(self._AXES, wrench):
+            self.views[path][0] = value
+        return self.bytes(seconds_to_nanoseconds(t))
+
+
+class CommandBytes:
+    """One controller's JointCommand as bytes (``MessageWriter``), laid out anew when the
+    mode, the token, max_age or the size change. ``msg`` holds controller and names."""
+
+    def __init__(self, msg):
+        self.msg, self._key, self._writer = msg, None, None
+
+    def __call__(self, stamp_ns, mode, u):
+        msg = self.msg
+        key = (mode, msg.token, msg.max_age, len(u))
+        if key != self._key:
+            msg.mode, msg.data = mode, float_array(u)
+            self._writer, self._key = MessageWriter(msg, ['data']), key
+        return self._writer.bytes(stamp_ns, data=u)
+
+
+class ControllerStateBytes:
+    """One controller's ControllerState as bytes (``MessageWriter``): the cycle's numbers
+    written per call, the rest laid out anew when ``status`` (a tuple of the other
+    fields' values) or the sizes change; ``fill_status(msg)`` then writes those fields."""
+
+    VARIABLE = ('reference', 'feedback', 'error', 'error_rate', 'command', 'error_rms',
+                'error_max', 'saturation_fraction', 'loop_rate', 'cycles')
+
+    def __init__(self, msg, fill_status):
+        self.msg, self._fill_status = msg, fill_status
+        self._key = self._writer = None
+
+    def __call__(self, stamp, out, stats, status):
+        key = (status, len(out.reference), len(out.command))
+        if key != self._key:
+            fill_controller_state(self._fill_status(self.msg), stamp, out, stats)
+            self._writer, self._key = MessageWriter(self.msg, self.VARIABLE), key
+        return self._writer.bytes(
+            stamp_nanoseconds(stamp), reference=out.reference, feedback=out.feedback,
+            error=out.error, error_rate=out.error_rate, command=out.command,
+            error_rms=stats.error_rms, error_max=stats.error_max,
+            saturation_fraction=stats.saturation_fraction, loop_rate=stats.loop_rate,
+            cycles=stats.cycles)
+
+
+class JointTrajectoryBytes:
+    """The generator's JointTrajectory set-point (one point: positions, velocities,
+    accelerations) as bytes, laid out anew when the size changes."""
+
+    VARIABLE = ('points.0.positions', 'points.0.velocities', 'points.0.accelerations')
+
+    def __init__(self, joint_names):
+        self.joint_names, self._n, self._writer = list(joint_names), None, None
+
+    def __call__(self, ref, stamp):
+        """``JointReference`` stamped ``stamp`` (builtin_interfaces/Time) -> bytes."""
+        if len(ref.q) != self._n:
+            self._writer = MessageWriter(joint_trajectory(ref, self.joint_names, stamp),
+                                         self.VARIABLE)
+            self._n = len(ref.q)
+        return self._writer.bytes(stamp_nanoseconds(stamp), points__0__positions=ref.q,
+                                  points__0__velocities=ref.dq,
+                                  points__0__accelerations=ref.ddq)
+
+
+class TaskReferenceBytes:
+    """The generator's TaskReference set-point as bytes (``conversions.task_reference_msg``:
+    world frame, the quaternion's sign continuous along the stream), laid out anew when the
+    motion axes change."""
+
+    _VECTORS = ('twist.linear', 'twist.angular', 'accel.linear', 'accel.angular',
+                'wrench.force', 'wrench.torque')
+    VARIABLE = (['pose.position.' + a for a in 'xyz']
+                + ['pose.orientation.' + a for a in 'xyzw']
+                + [f'{v}.{a}' for v in _VECTORS for a in 'xyz'])
+
+    def __init__(self):
+        self._axes = self._writer = None
+        self.quaternion = None
+
+    def __call__(self, ref, stamp):
+        """``TaskReference`` stamped ``stamp`` -> bytes; keeps ``quaternion`` for the next."""
+        axes = tuple(bool(b) for b in ref.motion_axes)
+        if axes != self._axes:
+            msg, _ = task_reference_msg(ref, stamp, self.quaternion)
+            self._writer, self._axes = MessageWriter(msg, self.VARIABLE), axes
+        self.quaternion = quat = matrix_quaternion(ref.rotation, self.quaternion)
+        values = np.concatenate([ref.position, quat, ref.twist, ref.accel, ref.wrench])
+        views = self._writer.views
+        for path, value in zip(self.VARIABLE, values.tolist()):
+            views[path][0] = value
+        return self._writer.bytes(stamp_nanoseconds(stamp))

@@ -1,0 +1,110 @@
+"""robot_control_py.serialized: the bytes the loop nodes publish are the messages."""
+
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from robot_control_py import conversions as cv
+from robot_control_py import serialized as sz
+from robot_control_py.laws.base import JointReference, RobotState, TaskReference
+from robot_interfaces_msgs.msg import JointCommand
+
+
+@pytest.mark.parametrize('joints', [[f'panda_joint{i}' for i in range(1, 8)], ['a'],
+                                    ['shoulder_pan_joint', 'x' * 13, 'elbow']])
+def test_serialized_joint_state_is_the_message_rclpy_would_send(joints):
+    """SerializedWriter.joint_state: the bytes deserialise to the JointState that
+    fill_joint_state makes, stamp included, and have the length rclpy's serialisation has
+    (the two differ only in CDR padding, which rclpy leaves uninitialised)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    rng = np.random.default_rng(len(joints))
+    writer = sz.SerializedWriter.joint_state(joints, 'base')
+    for t in (0.0, 1.234567891, 4321.000000001):
+        n = len(joints)
+        state = RobotState(t=t, q=rng.normal(size=n), dq=rng.normal(size=n),
+                           tau=rng.normal(size=n))
+        msg = JointState()
+        msg.name, msg.header.frame_id = list(joints), 'base'
+        expected = cv.fill_joint_state(msg, state)
+        data = writer.joint_state_bytes(state)
+        assert isinstance(data, bytes)
+        assert deserialize_message(data, JointState) == expected
+        assert len(data) == len(serialize_message(expected))
+
+
+def test_serialized_wrench_is_the_message_rclpy_would_send():
+    from rclpy.serialization import deserialize_message
+    writer = sz.SerializedWriter.wrench_stamped('ft_sensor')
+    msg = WrenchStamped()
+    msg.header.frame_id = 'ft_sensor'
+    for t, w in ((0.5, np.arange(6.0)), (7.001, -np.arange(6.0) * 1e3)):
+        assert deserialize_message(writer.wrench_bytes(w, t), WrenchStamped) == \
+            cv.fill_wrench_stamped(msg, w, t)
+
+
+def test_message_writer_controller_state_and_command():
+    """MessageWriter on the controllers' two per-cycle messages: strings, string and
+    float64 sequences, numbers, booleans; the variable fields written per call and the
+    others as laid out; the bytes deserialise to the message with those values."""
+    from rclpy.serialization import deserialize_message
+    from robot_interfaces_msgs.msg import ControllerState
+    rng = np.random.default_rng(3)
+    msg = ControllerState(controller='ctl', law='pd_gravity', active=True,
+                          command_mode='effort', axis_names=['x', 'y', 'z', 'rx', 'ry', 'rz'],
+                          joint_names=[f'j{i}' for i in range(7)], rejected_inputs=3,
+                          last_rejection='too fast', protective_stop=False)
+    for field, n in (('reference', 6), ('feedback', 6), ('error', 6), ('error_rate', 6),
+                     ('command', 7)):
+        setattr(msg, field, [0.0] * n)
+    variable = ('reference', 'feedback', 'error', 'error_rate', 'command', 'error_rms',
+                'error_max', 'saturation_fraction', 'loop_rate', 'cycles')
+    writer = sz.MessageWriter(msg, variable)
+    for k in range(3):
+        values = {f: rng.normal(size=len(getattr(msg, f))) for f in variable[:5]}
+        values.update(error_rms=rng.random(), error_max=rng.random(),
+                      saturation_fraction=0.25, loop_rate=999.5, cycles=10 ** 12 + k)
+        data = writer.bytes(5 * 10 ** 9 + k, **values)
+        for f, v in values.items():
+            setattr(msg, f, v.tolist() if isinstance(v, np.ndarray) else v)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 5, k
+        assert deserialize_message(data, ControllerState) == msg
+    cmd = JointCommand(controller='ctl', mode='velocity', name=['a', 'b'], data=[0.0, 0.0],
+                       token=2 ** 63 + 5, max_age=0.004)
+    writer = sz.MessageWriter(cmd, ['data'])
+    data = writer.bytes(7, data=[1.5, -2.5])
+    cmd.data, cmd.header.stamp.nanosec = [1.5, -2.5], 7
+    assert deserialize_message(data, JointCommand) == cmd
+    from std_msgs.msg import Int32MultiArray
+    with pytest.raises(ValueError, match='only float64 sequences may vary'):
+        sz.MessageWriter(Int32MultiArray(data=[1, 2]), ['data'])
+
+
+def test_generator_set_points_as_bytes():
+    """JointTrajectoryBytes and TaskReferenceBytes: the bytes deserialise to what
+    conversions.joint_trajectory and conversions.task_reference_msg make, over a stream
+    whose quaternion would flip sign without the previous one, and with new motion axes."""
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+    from robot_control_py.spatial import rpy_matrix
+    from robot_interfaces_msgs.msg import TaskReference as TaskReferenceMsg
+    rng = np.random.default_rng(5)
+    names_ = [f'j{i}' for i in range(7)]
+    joint = sz.JointTrajectoryBytes(names_)
+    task = sz.TaskReferenceBytes()
+    previous = None
+    for k in range(6):
+        stamp = Time(sec=k, nanosec=1000 * k)
+        ref = JointReference(q=rng.normal(size=7), dq=rng.normal(size=7),
+                             ddq=rng.normal(size=7))
+        assert deserialize_message(joint(ref, stamp), JointTrajectory) == \
+            cv.joint_trajectory(ref, names_, stamp)
+        axes = [True] * 6 if k < 3 else [True, True, False, True, True, True]
+        tref = TaskReference(position=rng.normal(size=3),
+                             rotation=rpy_matrix(np.array([0.0, 0.0, np.pi * (k - 2.5) / 3])),
+                             twist=rng.normal(size=6), accel=rng.normal(size=6),
+                             wrench=rng.normal(size=6), motion_axes=np.array(axes))
+        expected, previous = cv.task_reference_msg(tref, stamp, previous)
+        assert deserialize_message(task(tref, stamp), TaskReferenceMsg) == expected
+        np.testing.assert_array_equal(task.quaternion, previous)
