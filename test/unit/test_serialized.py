@@ -14,12 +14,12 @@ from robot_interfaces_msgs.msg import JointCommand
 @pytest.mark.parametrize('joints', [[f'panda_joint{i}' for i in range(1, 8)], ['a'],
                                     ['shoulder_pan_joint', 'x' * 13, 'elbow']])
 def test_serialized_joint_state_is_the_message_rclpy_would_send(joints):
-    """SerializedWriter.joint_state: the bytes deserialise to the JointState that
+    """JointStateBytes: the bytes deserialise to the JointState that
     fill_joint_state makes, stamp included, and have the length rclpy's serialisation has
     (the two differ only in CDR padding, which rclpy leaves uninitialised)."""
     from rclpy.serialization import deserialize_message, serialize_message
     rng = np.random.default_rng(len(joints))
-    writer = sz.SerializedWriter.joint_state(joints, 'base')
+    writer = sz.JointStateBytes(joints, 'base')
     for t in (0.0, 1.234567891, 4321.000000001):
         n = len(joints)
         state = RobotState(t=t, q=rng.normal(size=n), dq=rng.normal(size=n),
@@ -27,7 +27,7 @@ def test_serialized_joint_state_is_the_message_rclpy_would_send(joints):
         msg = JointState()
         msg.name, msg.header.frame_id = list(joints), 'base'
         expected = cv.fill_joint_state(msg, state)
-        data = writer.joint_state_bytes(state)
+        data = writer(cv.seconds_to_nanoseconds(t), state)
         assert isinstance(data, bytes)
         assert deserialize_message(data, JointState) == expected
         assert len(data) == len(serialize_message(expected))
@@ -35,11 +35,11 @@ def test_serialized_joint_state_is_the_message_rclpy_would_send(joints):
 
 def test_serialized_wrench_is_the_message_rclpy_would_send():
     from rclpy.serialization import deserialize_message
-    writer = sz.SerializedWriter.wrench_stamped('ft_sensor')
+    writer = sz.WrenchBytes('ft_sensor')
     msg = WrenchStamped()
     msg.header.frame_id = 'ft_sensor'
     for t, w in ((0.5, np.arange(6.0)), (7.001, -np.arange(6.0) * 1e3)):
-        assert deserialize_message(writer.wrench_bytes(w, t), WrenchStamped) == \
+        assert deserialize_message(writer(cv.seconds_to_nanoseconds(t), w), WrenchStamped) == \
             cv.fill_wrench_stamped(msg, w, t)
 
 

@@ -538,14 +538,6 @@ def command_data(msg, index):
     return data
 
 
-def fill_joint_command(msg, stamp, mode, u):
-    """Write a command into a preallocated JointCommand (controller, names, token set)."""
-    msg.header.stamp = stamp
-    msg.mode = mode
-    msg.data = float_array(u)
-    return msg
-
-
 # ---------------------------------------------------------------- controller state
 
 def fill_controller_state(msg, stamp, out, stats):

@@ -36,12 +36,16 @@ class _WaitCache:
     Attributes
     ----------
     key : tuple
-        Identity of every entity (rebuilt when it changes).
-    timers, subscriptions, guards, clients, services : dict
-        ``handle pointer -> (entity, node)`` in wait-set order.
+        Identity of every entity (the executor builds a new cache when it changes).
+    entities : dict
+        Kind (``KINDS``) -> list of ``(entity, node)``, in node order.
+    by_pointer : dict
+        Kind -> ``{handle pointer: (entity, node)}``, to map what a wait found.
     waitables : list of (Waitable, Node)
-    handles : list
-        Every handle and waitable entered for the duration of a wait.
+    ids : set of int
+        ``id`` of every entity and waitable.
+    coroutine : set of int
+        ``id`` of the entities whose callback is a coroutine function.
     """
 
     KINDS = ('timers', 'subscriptions', 'guards', 'clients', 'services')
@@ -72,7 +76,9 @@ class _WaitCache:
         count.num_clients += len(self.entities['clients'])
         count.num_services += len(self.entities['services'])
         count.num_guard_conditions += len(self.entities['guards']) + len(self.own_guards)
-        self.count = count
+        # entered for the duration of each wait (an entity destroyed meanwhile stays valid)
+        self.handles = {kind: [e.handle for e, _ in self.entities[kind]] for kind in self.KINDS}
+        self.handles['guards'] += [gc.handle for gc in self.own_guards]
         self.by_pointer = {kind: {e.handle.pointer: (e, n) for e, n in self.entities[kind]}
                            for kind in self.KINDS}
         self.coroutine = {id(e) for kind in self.KINDS for e, _ in self.entities[kind]
@@ -86,14 +92,12 @@ class _WaitCache:
         """Wait; return the ready ``(kind, entity, node)`` in rclpy's order."""
         ws, entered = self.wait_set, []
         ready = []
+        handles = self.handles
         try:
             for kind in self.KINDS:
-                for entity, _ in self.entities[kind]:
-                    entity.handle.__enter__()
-                    entered.append(entity.handle)
-            for gc in self.own_guards:
-                gc.handle.__enter__()
-                entered.append(gc.handle)
+                for handle in handles[kind]:
+                    handle.__enter__()
+                    entered.append(handle)
             waitables = []
             for waitable, node in self.waitables:
                 try:
@@ -105,18 +109,11 @@ class _WaitCache:
             self.executor._context.handle.__enter__()
             entered.append(self.executor._context.handle)
             ws.clear_entities()
-            for entity, _ in self.entities['subscriptions']:
-                ws.add_subscription(entity.handle)
-            for entity, _ in self.entities['clients']:
-                ws.add_client(entity.handle)
-            for entity, _ in self.entities['services']:
-                ws.add_service(entity.handle)
-            for entity, _ in self.entities['timers']:
-                ws.add_timer(entity.handle)
-            for entity, _ in self.entities['guards']:
-                ws.add_guard_condition(entity.handle)
-            for gc in self.own_guards:
-                ws.add_guard_condition(gc.handle)
+            for kind, add in (('subscriptions', ws.add_subscription), ('clients', ws.add_client),
+                              ('services', ws.add_service), ('timers', ws.add_timer),
+                              ('guards', ws.add_guard_condition)):
+                for handle in handles[kind]:
+                    add(handle)
             for waitable, _ in waitables:
                 waitable.add_to_wait_set(ws)
             ws.wait(timeout_nsec)
@@ -197,6 +194,8 @@ class LoopExecutor(SingleThreadedExecutor):
             self._ready = collections.deque(r for r in self._ready if id(r[1]) in ids)
 
     def _pending_tasks(self):
+        if not self._tasks:
+            return False
         with self._tasks_lock:
             self._tasks = [t for t in self._tasks if not t[0].done()]
             return bool(self._tasks)

@@ -13,8 +13,8 @@ import struct
 import numpy as np
 
 from robot_control_py.conversions import (fill_controller_state, float_array,
-                                          joint_trajectory, NS_PER_S, seconds_to_nanoseconds,
-                                          stamp_nanoseconds, task_reference_msg)
+                                          joint_trajectory, NS_PER_S, stamp_nanoseconds,
+                                          task_reference_msg)
 from robot_control_py.spatial import matrix_quaternion
 
 _SCALARS = {'boolean': ('<?', 1), 'octet': ('<B', 1), 'uint8': ('<B', 1), 'int8': ('<b', 1),
@@ -34,7 +34,7 @@ class MessageWriter:
     message once, from an instance whose other fields hold their values, and leaves room
     for the ``variable`` ones: ``header.stamp`` and float64 sequences or numeric fields,
     by dotted path. The bytes deserialise to the message with those values
-    (test_conversions); make a new writer when another field changes.
+    (test_serialized); make a new writer when another field changes.
 
     Parameters
     ----------
@@ -61,6 +61,7 @@ class MessageWriter:
         for path, (offset, fmt, n) in self._slots.items():
             self.views[path] = (np.frombuffer(self._buf, '<f8', n, offset) if fmt == '<d'
                                 else (offset, fmt))
+        self._by_keyword = {path.replace('.', '__'): v for path, v in self.views.items()}
 
     def _align(self, n):
         self._buf += bytes(-(len(self._buf) - 4) % n)
@@ -93,8 +94,8 @@ class MessageWriter:
                 self._put('<I', 4, len(value))
                 for i, item in enumerate(value):
                     self._walk(item, f'{path}.{i}.')
-            elif _ARRAY.match(kind) and _ARRAY.match(kind)[1] in _SCALARS:
-                fmt, size = _SCALARS[_ARRAY.match(kind)[1]]
+            elif (array := _ARRAY.match(kind)) and array[1] in _SCALARS:
+                fmt, size = _SCALARS[array[1]]
                 self._align(size)
                 self._buf += b''.join(struct.pack(fmt, v) for v in value)
             elif kind.startswith('sequence<') and kind[9:-1] in _SCALARS:
@@ -123,7 +124,7 @@ class MessageWriter:
         struct.pack_into('<iI', buf, self.views['header.stamp'][0],
                          *divmod(int(stamp_ns), NS_PER_S))
         for key, value in values.items():
-            view = self.views[key.replace('__', '.')]
+            view = self._by_keyword[key]
             if isinstance(view, tuple):
                 struct.pack_into(view[1], buf, view[0], value)
             else:
@@ -131,44 +132,40 @@ class MessageWriter:
         return bytes(buf)
 
 
-class SerializedWriter:
-    """The sim's two per-period messages as bytes (``MessageWriter``)."""
+class JointStateBytes:
+    """The sim's sensor_msgs/JointState as bytes, ``joint_names`` (at least one) fixed."""
 
-    @staticmethod
-    def joint_state(joint_names, frame_id=''):
-        """sensor_msgs/JointState with ``joint_names`` (at least one)."""
+    def __init__(self, joint_names, frame_id=''):
         from sensor_msgs.msg import JointState
         msg = JointState()
         msg.header.frame_id = frame_id
         msg.name = list(joint_names)
         msg.position = msg.velocity = msg.effort = [0.0] * len(msg.name)
-        return _JointStateWriter(msg, ('position', 'velocity', 'effort'))
+        self._writer = MessageWriter(msg, ('position', 'velocity', 'effort'))
 
-    @staticmethod
-    def wrench_stamped(frame_id):
-        """geometry_msgs/WrenchStamped."""
+    def __call__(self, stamp_ns, state):
+        """A ``RobotState`` (model order, the names given) stamped ``stamp_ns`` -> bytes."""
+        return self._writer.bytes(stamp_ns, position=state.q, velocity=state.dq,
+                                  effort=state.tau)
+
+
+class WrenchBytes:
+    """The sim's geometry_msgs/WrenchStamped as bytes."""
+
+    AXES = [f'wrench.{v}.{a}' for v in ('force', 'torque') for a in 'xyz']
+
+    def __init__(self, frame_id):
         from geometry_msgs.msg import WrenchStamped
         msg = WrenchStamped()
         msg.header.frame_id = frame_id
-        return _WrenchWriter(msg, [f'wrench.{v}.{a}' for v in ('force', 'torque')
-                                   for a in 'xyz'])
+        self._writer = MessageWriter(msg, self.AXES)
 
-
-class _JointStateWriter(MessageWriter):
-    def joint_state_bytes(self, state):
-        """A ``RobotState`` (model order, the names given) -> JointState bytes."""
-        return self.bytes(seconds_to_nanoseconds(state.t), position=state.q,
-                          velocity=state.dq, effort=state.tau)
-
-
-class _WrenchWriter(MessageWriter):
-    _AXES = [f'wrench.{v}.{a}' for v in ('force', 'torque') for a in 'xyz']
-
-    def wrench_bytes(self, wrench, t):
-        """``[f; m]`` (6,) stamped ``t`` s -> WrenchStamped bytes."""
-        for path, value in zip(self._AXES, wrench):
-            self.views[path][0] = value
-        return self.bytes(seconds_to_nanoseconds(t))
+    def __call__(self, stamp_ns, wrench):
+        """``[f; m]`` (6,) stamped ``stamp_ns`` -> bytes."""
+        views = self._writer.views
+        for path, value in zip(self.AXES, wrench):
+            views[path][0] = value
+        return self._writer.bytes(stamp_ns)
 
 
 class CommandBytes:
@@ -199,13 +196,14 @@ class ControllerStateBytes:
         self.msg, self._fill_status = msg, fill_status
         self._key = self._writer = None
 
-    def __call__(self, stamp, out, stats, status):
+    def __call__(self, stamp_ns, out, stats, status):
         key = (status, len(out.reference), len(out.command))
         if key != self._key:
-            fill_controller_state(self._fill_status(self.msg), stamp, out, stats)
-            self._writer, self._key = MessageWriter(self.msg, self.VARIABLE), key
+            msg = self._fill_status(self.msg)
+            fill_controller_state(msg, msg.header.stamp, out, stats)    # (stamped by bytes)
+            self._writer, self._key = MessageWriter(msg, self.VARIABLE), key
         return self._writer.bytes(
-            stamp_nanoseconds(stamp), reference=out.reference, feedback=out.feedback,
+            stamp_ns, reference=out.reference, feedback=out.feedback,
             error=out.error, error_rate=out.error_rate, command=out.command,
             error_rms=stats.error_rms, error_max=stats.error_max,
             saturation_fraction=stats.saturation_fraction, loop_rate=stats.loop_rate,

@@ -37,9 +37,9 @@ from robot_control_py.conversions import (command_data, JointIndex, seconds_to_n
                                           set_stamp, stamp_nanoseconds, wrench_vector)
 from robot_control_py.diagnostics import DiagnosticsPublisher
 from robot_control_py.model import robot_names
-from robot_control_py.serialized import SerializedWriter
 from robot_control_py.params import Bool, Float, FloatArray, Int, ParameterTable, String
 from robot_control_py.ros_env import run
+from robot_control_py.serialized import JointStateBytes, WrenchBytes
 from robot_interfaces_msgs.msg import JointCommand, SimStatus
 from robot_interfaces_msgs.srv import ApplyWrench, ResetSim, SwitchController
 from robot_sim_py.sim_core import SimCore, SimDiverged
@@ -320,8 +320,8 @@ class SimNode(LoopNode):
         self.params.install(validate=self._validate_parameters, commit=self._commit_parameters)
 
         # Preallocated and serialised: the loop only writes numbers into bytes.
-        self._js = SerializedWriter.joint_state(self.core.joint_names)
-        self._ws = SerializedWriter.wrench_stamped(names.FT_FRAME)
+        self._js_bytes = JointStateBytes(self.core.joint_names)
+        self._wrench_bytes = WrenchBytes(names.FT_FRAME)
         self._clock_msg = Clock()
         self._robot_state = RobotStatePublisher(self, self.core.robot, p['tf_rate'],
                                                 seconds_to_nanoseconds(self.core.t))
@@ -940,8 +940,8 @@ class SimNode(LoopNode):
             self._states_sent += 1
         # The state first: it is what every controller answers (a force controller in
         # lockstep also waits for the wrench of the state's stamp, published right after).
-        self._js_pub.publish(self._js.joint_state_bytes(s))
-        self._wrench_pub.publish(self._ws.wrench_bytes(self.core.wrench(), s.t))
+        self._js_pub.publish(self._js_bytes(ns, s))
+        self._wrench_pub.publish(self._wrench_bytes(ns, self.core.wrench()))
         self._robot_state.update(ns, s.q)
         if self._publish_clock and self._periods % self._clock_divider == 0:
             set_stamp(self._clock_msg.clock, ns)

@@ -452,18 +452,17 @@ class ControllerNode(LoopNode):
             except ValueError as exc:
                 self._reject('joint_states', f'the law refused the state: {exc}')
                 return
-            stamp = msg.header.stamp
-            self._cmd_pub.publish(self._cmd_bytes(conversions.stamp_nanoseconds(stamp),
-                                                  self._command_mode, out.command))
+            ns = conversions.stamp_nanoseconds(msg.header.stamp)
+            self._cmd_pub.publish(self._cmd_bytes(ns, self._command_mode, out.command))
             self._answered += 1
             self._cycle_times.add(time.perf_counter() - t0)
             if self.cycle.cycles % self._divider == 0:
-                self._publish_state(stamp, out)
+                self._publish_state(ns, out)
 
-    def _publish_state(self, stamp, out):
+    def _publish_state(self, stamp_ns, out):
         status = (self._law_name, self.commanding, self._command_mode, self.rejected_inputs,
                   self.last_rejection, self.switching.sim_stopped, self._state_out.axis_names)
-        self._state_pub.publish(self._state_bytes(stamp, out, self.cycle.stats(), status))
+        self._state_pub.publish(self._state_bytes(stamp_ns, out, self.cycle.stats(), status))
 
     def _fill_status(self, s):
         s.law = self._law_name

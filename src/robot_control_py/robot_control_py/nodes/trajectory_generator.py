@@ -470,9 +470,9 @@ class TrajectoryGenerator(LoopNode):
         if self._active == 'joint':
             sent.append((self._pub_joint, self._joint_bytes(ref, stamp)))
             if self._p['publish_task_reference_for_joint_goals']:
-                sent.append((self._pub_task, self._task_msg(self._fk(ref), stamp)))
+                sent.append((self._pub_task, self._task_bytes(self._fk(ref), stamp)))
         else:
-            sent.append((self._pub_task, self._task_msg(ref, stamp)))
+            sent.append((self._pub_task, self._task_bytes(ref, stamp)))
         for pub, msg in sent:
             pub.publish(msg)
         self.stream.sent(*sent)
@@ -485,9 +485,6 @@ class TrajectoryGenerator(LoopNode):
         if self._goal is None or traj is None or traj.duration <= 0.0:
             return 1.0
         return float(min(max((t - traj.t0) / traj.duration, 0.0), 1.0))
-
-    def _task_msg(self, ref, stamp):
-        return self._task_bytes(ref, stamp)
 
 
 def main(args=None):
