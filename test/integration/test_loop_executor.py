@@ -167,8 +167,7 @@ def test_an_exception_in_a_callback_leaves_spin_once(ex):
 
 
 def test_shutdown_from_another_thread_ends_spin(ex):
-    """``shutdown()`` from another thread ends a blocked ``spin()``; a context shut down
-    under it ends it with ExternalShutdownException, as on SingleThreadedExecutor."""
+    """``shutdown()`` from another thread ends a blocked ``spin()``."""
     ex.make_node('lx_idle')
     thread = threading.Thread(target=ex.spin)
     thread.start()
@@ -178,7 +177,9 @@ def test_shutdown_from_another_thread_ends_spin(ex):
     assert not thread.is_alive()
 
 
-def test_a_context_shut_down_under_spin_raises_external_shutdown(ros_context):
+def test_a_context_shut_down_under_spin_raises_external_shutdown():
+    """A context shut down under ``spin()`` ends it with ExternalShutdownException, on
+    both executors."""
     from rclpy.context import Context
     for kind in EXECUTORS.values():
         ctx = Context()
