@@ -54,9 +54,15 @@ def test_reset_mid_motion_holds_the_reset_state(controller):
         # The arm stays at the reset state (the old goal would pull it 0.3-0.4 rad away).
         q = np.array([m.position for m in after])
         assert np.abs(q - HOME).max() < 2e-3, np.abs(q - HOME).max()
-        # The generator holds it: every set-point after the reset is HOME at rest.
-        refs = [m for m in rig.joint_references if stamp(m) >= stamps[0] - 1e-9]
-        assert refs
+        # The generator holds it: every set-point after the reset is HOME at rest. (The one
+        # for the reset state went out a period ahead, from the old goal: its last copy, the
+        # one the controller takes, is the hold.)
+        last = {}
+        for m in rig.joint_references:
+            if stamp(m) >= stamps[0] - 1e-9:
+                last[round(stamp(m) * 1e9)] = m
+        refs = list(last.values())
+        assert len(refs) > 100
         np.testing.assert_allclose([m.points[0].positions for m in refs],
                                    np.tile(HOME, (len(refs), 1)), atol=1e-12)
         assert rig.controllers[controller].commanding

@@ -455,13 +455,13 @@ def test_sync_to_states_publishes_one_set_point_per_state_at_its_stamp(executor)
     np.testing.assert_allclose(samples[-1][1], target, atol=1e-12)     # past the end: holds
     for (t, q, dq, ddq), m in zip(samples, rig.task[1:]):
         np.testing.assert_allclose(_pose(m)[0], DYN.ee_pose(q).translation, atol=1e-12)
-    # A duplicate stamp (the sim says its state again) publishes the same set-points again
-    # (a controller that subscribed late may wait for them); a stamp that goes back (sim
-    # reset) drops the goal.
+    # A duplicate stamp (the sim says its state again) publishes the last two set-points
+    # again (a controller that subscribed late may wait for them); a stamp that goes back
+    # (sim reset) drops the goal.
     count = len(rig.joint)
     _send_stamped(rig, stamps[-1], HOME - 1e-3, True)
-    assert len(rig.joint) == count + 1 and rig.joint[-1] == rig.joint[-2]
-    assert rig.task[-1] == rig.task[-2]
+    assert len(rig.joint) == count + 2 and rig.joint[-2:] == rig.joint[-4:-2]
+    assert rig.task[-2:] == rig.task[-4:-2]
     _send_stamped(rig, START_NS, HOME - 2e-3, True)
     np.testing.assert_array_equal(rig.joint[-1].points[0].positions, HOME - 2e-3)
     assert rig.gen.progress(t0) == 1.0
@@ -480,19 +480,27 @@ def test_sync_to_states_at_half_the_state_rate_publishes_every_other_state(execu
     assert rig.joint_goal(_trajectory([(0.18, target)])).accepted
     expected = Planner('joint').replace(joint_goal([0.18], [target], method='quintic'), t0,
                                         JointReference.hold(HOME))
+    newest = []                     # the newest set-point stamp once each state is taken
     for k, ns in enumerate(stamps[1:], start=1):
         rig.set_clock(ns - lag)
         _send_stamped(rig, ns, HOME + 1e-4 * k, k % 2 == 0)
-    assert [_ns(m.header.stamp) for m in rig.joint] == stamps[::2]
-    assert [_ns(m.header.stamp) for m in rig.task] == stamps[::2]
+        newest.append(_ns(rig.joint[-1].header.stamp))
+    # One set-point per due state, stamped with it; from the second grid gap on, each is
+    # published one set-point period ahead, at the due state before its own.
+    ahead = stamps[-1] + 2 * period
+    assert [_ns(m.header.stamp) for m in rig.joint] == stamps[::2] + [ahead]
+    assert [_ns(m.header.stamp) for m in rig.task] == stamps[::2] + [ahead]
+    assert newest[1:] == [ns + 2 * period - (k % 2) * period
+                          for k, ns in enumerate(stamps[2:], start=2)]
     _assert_follows(rig.joint_since(t0 + 1e-6), expected)
-    # A new rate takes effect at once: 50 Hz, every fourth state.
+    # A new rate takes effect from the next due state: 50 Hz, every fourth state (the
+    # set-point published ahead at 100 Hz stays published).
     assert rig.gen.set_parameters([Parameter('rate', value=50.0)])[0].successful
     more = [stamps[-1] + k * period for k in range(1, 9)]
     for k, ns in enumerate(more, start=1):
         _send_stamped(rig, ns, HOME - 1e-4 * k, k % 4 == 0)
-    assert [_ns(m.header.stamp) for m in rig.joint][-2:] == more[3::4]
-    assert len(rig.joint) == len(stamps[::2]) + 2
+    assert [_ns(m.header.stamp) for m in rig.joint][-3:] == more[3::4] + [more[7] + 4 * period]
+    assert len(rig.joint) == len(stamps[::2]) + 1 + 3
 
 
 # ---------------------------------------------------------------- joint goals

@@ -170,6 +170,60 @@ def test_references_are_routed_by_the_law_kind(panda):
     assert cyc.posture is posture
 
 
+def test_a_reference_stamped_ahead_waits_for_the_state_of_its_stamp(panda, dyn):
+    """Lockstep: the generator publishes each set-point one period (2 ms) ahead; the cycle
+    uses it from the state of its stamp on, never one state early."""
+    cyc = ControlCycle(pd(dyn), panda)
+    cyc.ahead = 3 * 2e-3
+    cyc.activate()
+    cyc.step(state(panda, 0.0))
+    refs = {k: JointReference.hold(panda.home + 0.01 * k) for k in range(1, 5)}
+    cyc.offer(refs[1], 0.0)                         # the set-point of t = 0, already due
+    cyc.offer(refs[2], 2e-3)                        # published at t = 0 for t = 2 ms
+    used = [cyc.step(state(panda, 1e-3)).reference]
+    cyc.offer(refs[3], 4e-3 + 1e-9)                 # stamps a few ns off the state grid
+    used += [cyc.step(state(panda, t)).reference for t in (2e-3, 3e-3, 4e-3)]
+    for got, k in zip(used, (1, 2, 2, 3)):
+        np.testing.assert_allclose(got, refs[k].q)
+    # Further ahead than ``ahead`` (another clock): taken at once, as without it.
+    cyc.offer(refs[4], 1.0)
+    np.testing.assert_allclose(cyc.step(state(panda, 5e-3)).reference, refs[4].q)
+    # Without ``ahead`` a reference stamped later is the next cycle's.
+    plain = ControlCycle(pd(dyn), panda)
+    plain.activate()
+    plain.step(state(panda, 0.0))
+    plain.offer(refs[2], 2e-3)
+    np.testing.assert_allclose(plain.step(state(panda, 1e-3)).reference, refs[2].q)
+
+
+def test_references_waiting_for_their_state_are_dropped_by_a_reset_or_once_old(panda, dyn):
+    cyc = ControlCycle(pd(dyn), panda)
+    cyc.ahead = 6e-3
+    cyc.activate()
+    cyc.step(state(panda, 0.0))
+    early = JointReference.hold(panda.home + 0.1)
+    cyc.offer(early, 2e-3)
+    cyc.forget_references()                         # a sim reset
+    np.testing.assert_allclose(cyc.step(state(panda, 2e-3)).reference, panda.home)
+    cyc.offer(early, 4e-3)
+    q = panda.home + 0.02
+    out = cyc.step(state(panda, 1e-3, q))           # time went back: restart, drop it
+    out = cyc.step(state(panda, 4e-3, q))
+    np.testing.assert_allclose(out.reference, q)
+    # One that waited past ``ahead`` (the node stopped taking states meanwhile) is old.
+    cyc.offer(early, 6e-3)
+    cyc.observe(1.0)
+    assert cyc.pending_reference is None
+    # A task set-point waiting while the law becomes a joint law is not taken.
+    task = ControlCycle(OperationalSpace(panda), panda)
+    task.ahead = 6e-3
+    task.observe(0.0)
+    assert task.offer(TaskReference(position=np.zeros(3)), 2e-3) == 'reference'
+    task.set_law(pd(dyn))
+    task.observe(2e-3)
+    assert task.pending_reference is None
+
+
 def test_task_measurement_reads_the_laws_own_kinematics(panda, dyn):
     rng = np.random.default_rng(3)
     law = OperationalSpace(panda)

@@ -16,7 +16,10 @@ runs one cycle and returns the command:
   law's kind it becomes the next set-point; a ``JointReference`` offered to a task law is the
   null-space posture; anything else is ignored. A law that changes kind holds until a
   reference of its kind comes. A reference older than ``reference_timeout`` (s of state
-  time, 0 = never) is stale: the cycle holds the measured position instead.
+  time, 0 = never) is stale: the cycle holds the measured position instead. With ``ahead``
+  > 0 (lockstep, where the generator publishes each set-point one period ahead) a reference
+  stamped after the latest state, by at most ``ahead``, waits for the first state of its
+  stamp (``AHEAD_TOLERANCE``); one stamped further ahead is taken at once, as without it.
 * Zero-order hold: with ``control_rate`` > 0 the law runs at that rate in state time and
   the last command is repeated for the states in between.
 * Wrench fallback: a law that needs the measured wrench (``law.uses_wrench``) is not run
@@ -48,6 +51,10 @@ HANDOVER_AGE = 0.05
 RATE_WINDOW = 200
 #: Zero wrench given to the fallback law (all its axes are motion axes).
 _NO_WRENCH = np.zeros(6)
+#: A reference stamped at most this much after a state (s) is that state's.
+AHEAD_TOLERANCE = 1e-6
+#: References waiting for their state, at most (the earliest go first).
+AHEAD_MAX = 16
 
 
 @dataclass
@@ -121,6 +128,9 @@ class ControlCycle:
 
     Attributes
     ----------
+    ahead : float
+        s: a reference offered with a stamp this much after the latest state, at most,
+        waits for its state (0: none waits).
     state : RobotState or None
         The last state stepped.
     t_state : float or None
@@ -175,6 +185,8 @@ class ControlCycle:
         self.posture = None
         self._handover_q = None          # configuration at the hand-over (null-space hold)
         self._posture_pending = None
+        self.ahead = 0.0
+        self._ahead = []                # (stamp, reference) waiting for their state, in order
         self._wrench = None
         self._wrench_t = None
         self._t_start = None
@@ -212,9 +224,11 @@ class ControlCycle:
     def observe(self, t):
         """Note the time of a state that is not stepped (an inactive controller), s."""
         self.t_state = t
+        self._arrive(t)
 
-    def offer(self, reference):
-        """Store a valid reference for the next cycle; return what it became.
+    def offer(self, reference, stamp=None):
+        """Store a valid reference for the next cycle, or for the state of its ``stamp`` (s;
+        see ``ahead``); return what it became.
 
         Returns
         -------
@@ -223,19 +237,42 @@ class ControlCycle:
             task law, 'ignored' otherwise (a ``TaskReference`` to a joint law).
         """
         kind = 'joint' if isinstance(reference, JointReference) else 'task'
-        if kind == self.law.reference_kind:
-            self._pending, self._pending_t = reference, self.t_state
-            return 'reference'
-        if kind == 'joint':
+        what = ('reference' if kind == self.law.reference_kind else
+                'posture' if kind == 'joint' else 'ignored')
+        if what == 'ignored':
+            return what
+        t = self.t_state
+        if (stamp is not None and t is not None and self.ahead > 0.0
+                and t + AHEAD_TOLERANCE < stamp <= t + self.ahead):
+            if len(self._ahead) >= AHEAD_MAX:
+                self._ahead.pop(0)
+            self._ahead.append((stamp, reference))
+            self._ahead.sort(key=lambda item: item[0])
+        else:
+            self._store(reference, t)
+        return what
+
+    def _store(self, reference, t):
+        if isinstance(reference, JointReference) and self.law.reference_kind == 'task':
             self._posture_pending = reference
-            return 'posture'
-        return 'ignored'
+        else:
+            self._pending, self._pending_t = reference, t
+
+    def _arrive(self, t):
+        """The references waiting for a state at ``t`` (s) become the next ones; those
+        from more than ``ahead`` before it (before a deactivation) are dropped."""
+        while self._ahead and self._ahead[0][0] <= t + AHEAD_TOLERANCE:
+            stamp, reference = self._ahead.pop(0)
+            fits = isinstance(reference, JointReference) or self.law.reference_kind == 'task'
+            if fits and stamp >= t - self.ahead:    # (the law may have changed kind)
+                self._store(reference, stamp)
 
     def forget_references(self):
-        """Drop the offered reference and posture not used yet (a sim reset made them old):
+        """Drop the offered references and posture not used yet (a sim reset made them old):
         the next hand-over holds the measured state."""
         self._pending = self._pending_t = None
         self._posture_pending = None
+        self._ahead = []
 
     def set_wrench(self, wrench, t):
         """Store the latest measured wrench (ndarray world-aligned, or SensorWrench) of ``t``."""
@@ -292,7 +329,9 @@ class ControlCycle:
                 self._log('info', 'sim time went back (reset?): restarting the law from the '
                                   'measured state')
                 self._pending = None
+                self._ahead = []
             self._start(state)
+        self._arrive(t)
         self._take_pending(t)
         if starting:
             self.handover_reference = self.reference

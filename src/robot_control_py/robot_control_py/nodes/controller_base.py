@@ -40,6 +40,8 @@ from robot_interfaces_msgs.srv import SwitchController
 HOUSEKEEPING_PERIOD = 0.1
 #: Inactive nodes publish ~/controller_state every this many housekeeping ticks (2 Hz).
 INACTIVE_STATE_TICKS = 5
+#: Lockstep: a reference stamped up to this many sync periods ahead waits for its state.
+AHEAD_PERIODS = 3
 
 
 class ControllerNode(LoopNode):
@@ -331,6 +333,7 @@ class ControllerNode(LoopNode):
         self.limits = conversions.ReferenceLimits.from_robot(
             self.model.robot, get('max_reference_acceleration'), get('max_reference_speed'))
         self.sync.period = float(get('reference_sync_period'))
+        self.cycle.ahead = AHEAD_PERIODS * self.sync.period
         self.cycle.control_rate = float(get('control_rate'))
         self.cycle.reference_timeout = float(get('reference_timeout'))
         if 'wrench_timeout' in self.params.specs:
@@ -420,7 +423,7 @@ class ControllerNode(LoopNode):
                     and self.law.reference_kind == 'task' else '')
             self._reject('reference', what + str(exc))
             return
-        if self.cycle.offer(ref) == 'reference':
+        if self.cycle.offer(ref, stamp) == 'reference':
             self._reference_arrived(msg)
 
     def _on_wrench(self, msg):

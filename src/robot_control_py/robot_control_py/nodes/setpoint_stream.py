@@ -10,12 +10,15 @@ published, latched, on ``names.TRAJECTORY_STREAM`` (robot_interfaces_msgs/Refere
 the stamps of the stream's first and last set-points, so that a controller that waits for the
 set-point of each state in lockstep (``reference_sync_period``) waits only while one comes.
 
-In ``sync_to_states`` mode the sim may publish the same state again (lockstep: nobody
-answered it, or a controller was just activated and subscribes only then); the generator then
-publishes that state's set-point again (``repeat``), since a controller that subscribed late
-may be waiting for it.
+In ``sync_to_states`` mode (``SyncSchedule``) each set-point goes out one set-point period
+ahead of its state, so that no state waits for the generator's answer; the controllers apply
+a set-point stamped ahead at the state of its stamp. The sim may publish the same state again
+(lockstep: nobody answered it, or a controller was just activated and subscribes only then);
+the generator then publishes its last two set-points again (``repeat``), since a controller
+that subscribed late may be waiting for them.
 """
 
+import collections
 import math
 
 import numpy as np
@@ -54,7 +57,7 @@ class SetPointStream:
         self.streaming = False
         self._until = math.inf          # node time after which it yields
         self._first = self._last = 0.0  # stamps of the stream's first and last set-points, s
-        self._sent = ()                 # (publisher, message) of the last set-point
+        self._sent = collections.deque(maxlen=2)    # (publisher, message) pairs of the last two
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._pub = node.create_publisher(ReferenceStream, names.TRAJECTORY_STREAM, latched)
 
@@ -78,13 +81,15 @@ class SetPointStream:
 
     def sent(self, *pairs):
         """The set-point messages just published, as ``(publisher, message)`` pairs."""
-        self._sent = pairs
+        self._sent.append(pairs)
 
     def repeat(self):
-        """Publish the last set-point messages again (a repeated state, sync_to_states)."""
+        """Publish the last two set-points' messages again (a repeated state, sync_to_states:
+        the state's own set-point and the one ahead)."""
         if self.streaming:
-            for pub, msg in self._sent:
-                pub.publish(msg)
+            for pairs in list(self._sent):
+                for pub, msg in pairs:
+                    pub.publish(msg)
 
     def _say(self):
         msg = ReferenceStream(streaming=self.streaming, first=self._first,
@@ -97,6 +102,79 @@ class SetPointStream:
                 f'{self.yield_after:g} s): set-points published by others are not '
                 'overridden')
         self.node.get_logger().info(what)
+
+
+class SyncSchedule:
+    """sync_to_states: which set-points a state calls for, and one period ahead.
+
+    A state is *due* when its stamp is at least one set-point period (``1 / rate``, less
+    ``tolerance``) after the stamp of the last due state, or went back (a sim reset), or is
+    the first. Each due state must have a set-point of its own stamp; while the states come
+    on a regular grid (the same gap twice: a lockstep sim's period), the set-point of the
+    next due state is published at the due state before it, stamped with that state's
+    stamp, so the state does not wait for the generator. A state off the grid gets its own
+    set-point at once, as without the lead.
+
+    Parameters
+    ----------
+    tolerance : int
+        ns: a state this much short of a period still counts as due (rounding of
+        ``1e9 / rate``); stamps this close are the same.
+
+    Attributes
+    ----------
+    due_ns : int or None
+        Stamp of the last due state, ns.
+    lead_ns : int or None
+        Stamp of the set-point published ahead (not yet due), ns.
+    """
+
+    def __init__(self, tolerance):
+        self.tolerance = int(tolerance)
+        self.forget()
+
+    def forget(self):
+        """Start afresh: the next state is due (nothing was published for it)."""
+        self.due_ns = self.lead_ns = None
+        self._prev_ns = self._gap = None
+        self._regular = False
+
+    def at_state(self, ns, period_ns, restart=False):
+        """A new state stamped ``ns``; ``period_ns`` = 1e9 / rate.
+
+        Parameters
+        ----------
+        restart : bool
+            The goal changed at this state (a sim reset; ``ns`` may be the latest state
+            again): it is due, and a set-point already published ahead of it goes out again.
+
+        Returns
+        -------
+        due : bool
+            The state is due: its set-point holds from it on.
+        own : bool
+            Publish the set-point of the state's own stamp now (it was not published ahead).
+        lead : int or None
+            Stamp (ns) of the set-point to publish ahead now, or None.
+        """
+        tol = self.tolerance
+        if ns != self._prev_ns:         # a new state, not the latest one again (restart)
+            gap = None if self._prev_ns is None else ns - self._prev_ns
+            self._regular = (gap is not None and gap > tol and self._gap is not None
+                             and abs(gap - self._gap) <= tol)
+            self._prev_ns, self._gap = ns, gap
+        lead = self.lead_ns
+        if restart and lead is not None and lead > ns + tol:
+            return True, True, lead     # between due states: this one and the lead again
+        due = (restart or self.due_ns is None or ns < self.due_ns - tol
+               or ns >= self.due_ns + period_ns - tol)
+        if not due:
+            return False, False, None
+        own = restart or lead is None or abs(ns - lead) > tol
+        self.due_ns, self.lead_ns = ns, None
+        if self._regular:
+            self.lead_ns = ns + self._gap * math.ceil((period_ns - tol) / self._gap)
+        return True, own, self.lead_ns
 
 
 def stream_problem(kind, traj, limits, fk, with_task, dt=0.005):

@@ -5,10 +5,12 @@ per period of its ``rate`` timer: ``/joint_reference`` while a joint trajectory 
 ``/task_reference`` while a task trajectory runs (and during joint trajectories as the forward
 kinematics of the joint set-point, seed 002 / Modern Robotics 11.3), and
 ``~/progress``. With ``sync_to_states`` (a lockstep sim) the /joint_states callback publishes
-instead, sampled at and stamped with the state stamps. A clock that jumps back or a sim reset
-drops the goal and holds the measured (reset) state. Goals: the ``~/joint_goal`` topic, the
-JointGoal, PoseGoal and LoadScenario services, the ``scenario`` parameter and the
-FollowJointTrajectory action (:mod:`.follow_joint_trajectory`). Before the first valid
+instead, sampled at and stamped with the state stamps, each one period ahead of its state
+while the states come on a regular grid (``setpoint_stream.SyncSchedule``). A clock that
+jumps back or a sim reset drops the goal and holds the measured (reset) state. Goals
+(:mod:`.generator_goals`): the ``~/joint_goal`` topic, the JointGoal, PoseGoal and
+LoadScenario services, the ``scenario`` parameter and the FollowJointTrajectory action
+(:mod:`.follow_joint_trajectory`). Before the first valid
 /joint_states message nothing is published; then the node holds the measured position, and
 after a goal ends the goal's last set-point, for ``yield_after`` s, and then yields until the
 next goal (:mod:`.setpoint_stream`). docs/trajectory.md has the whole story.
@@ -17,6 +19,7 @@ next goal (:mod:`.setpoint_stream`). docs/trajectory.md has the whole story.
 import functools
 import math
 
+from builtin_interfaces.msg import Time
 import numpy as np
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -30,22 +33,21 @@ from robot_interfaces_msgs.srv import JointGoal, LoadScenario, PoseGoal
 from robot_control_py import names
 from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import (joint_state, JointIndex, ReferenceLimits,
-                                          SimResets, quaternion_vector,
-                                          seconds_to_nanoseconds, stamp_nanoseconds,
-                                          stamp_seconds, wrench_vector, xyz)
+                                          SimResets, seconds_to_nanoseconds, set_stamp,
+                                          stamp_nanoseconds, stamp_seconds)
 from robot_control_py.laws.base import JointReference, RobotState
 from robot_control_py.model import Dynamics, load_robot
 from robot_control_py.nodes.follow_joint_trajectory import FollowJointTrajectoryServer
+from robot_control_py.nodes.generator_goals import GoalEntryPoints
 from robot_control_py.nodes.generator_specs import SPECS
-from robot_control_py.nodes.setpoint_stream import SetPointStream, stream_problem
+from robot_control_py.nodes.setpoint_stream import (SetPointStream, stream_problem,
+                                                    SyncSchedule)
 from robot_control_py.params import ParameterTable
 from robot_control_py.ros_env import run
 from robot_control_py.serialized import JointTrajectoryBytes, TaskReferenceBytes
-from robot_control_py.trajectory.goals import (implied_task_reference, joint_goal_specs,
-                                               pose_goal_spec, robot_joint_limits)
+from robot_control_py.trajectory.goals import implied_task_reference, robot_joint_limits
 from robot_control_py.trajectory.profiles import Hold, MultiSegment
-from robot_control_py.trajectory.scenario import (load_scenario, Planner,
-                                                  TASK_TRAPEZOID_DEFAULTS)
+from robot_control_py.trajectory.scenario import load_scenario, Planner
 from robot_control_py.trajectory.validation import TrajectoryError
 
 #: Progress is published about this often, s of node time.
@@ -57,7 +59,7 @@ SYNC_TOLERANCE_NS = 1000
 CLOCK_MISMATCH = 10.0
 
 
-class TrajectoryGenerator(LoopNode):
+class TrajectoryGenerator(GoalEntryPoints, LoopNode):
     """Streams joint and task set-points; see the module docstring.
 
     Parameters
@@ -106,7 +108,8 @@ class TrajectoryGenerator(LoopNode):
         self._task_bytes = TaskReferenceBytes()
         self._sync = bool(self._p['sync_to_states'])
         self._state_time = None         # sync_to_states: (t, stamp) of the latest state
-        self._published_ns = None       # sync_to_states: stamp of the last set-point, ns
+        self._schedule = SyncSchedule(SYNC_TOLERANCE_NS)   # sync_to_states
+        self._lead = None               # sync_to_states: (published, joint ref) of the lead
         self._staged = None             # scenario prepared by the parameter callback
         self._pending = None            # scenario waiting for the first state
         self._origin_ns = self.get_clock().now().nanoseconds
@@ -244,79 +247,38 @@ class TrajectoryGenerator(LoopNode):
         if self._sync and self._state_time is not None and \
                 self._state_ns >= self._reset_ns:
             # The reset state came first (and got the old goal's set-point): correct it now.
-            self._publish(*self._state_time)
+            self._on_state_stamp(self._state_time[1], restart=True)
 
-    def _on_state_stamp(self, stamp):
-        """sync_to_states: publish the set-point at ``stamp`` when a period has passed."""
+    def _on_state_stamp(self, stamp, restart=False):
+        """sync_to_states: publish the set-points a state calls for (``SyncSchedule``);
+        ``restart``: again for the latest state (its goal changed)."""
         ns = stamp_nanoseconds(stamp)
-        if self._state_time is not None and ns == stamp_nanoseconds(self._state_time[1]):
+        if (not restart and self._state_time is not None
+                and ns == stamp_nanoseconds(self._state_time[1])):
             self.stream.repeat()        # the sim said the state again: a late subscriber
             return
-        self._state_time = ((ns - self._origin_ns) * 1e-9, stamp)
-        last = self._published_ns
-        # A stamp that goes back (sim reset) publishes at once: _publish drops the goal.
-        if last is not None and last <= ns < last + 1e9 / self._p['rate'] - SYNC_TOLERANCE_NS:
+        t = (ns - self._origin_ns) * 1e-9
+        self._state_time = (t, stamp)
+        # A sim reset's state (or a stamp that goes back) is due with its own set-point:
+        # _ready drops the goal.
+        restart = restart or (self._reset_ns is not None and ns >= self._reset_ns)
+        due, own, lead = self._schedule.at_state(ns, 1e9 / self._p['rate'], restart)
+        if not due:
             return
-        self._published_ns = ns
-        self._publish(*self._state_time)
-
-    def _on_goal_topic(self, msg):
-        ok, text, _ = self._joint_goal(msg, '')
-        if not ok:      # an accepted goal is logged by _commit
-            self.get_logger().warn(f'{names.JOINT_GOAL_TOPIC}: {text}')
-
-    def _on_joint_goal(self, request, response):
-        response.accepted, response.message, response.duration = self._joint_goal(
-            request.trajectory, request.profile)
-        return response
-
-    def _on_pose_goal(self, request, response):
-        try:
-            quat = (None if request.keep_orientation
-                    else quaternion_vector(request.pose.orientation))
-            spec = pose_goal_spec(
-                xyz(request.pose.position), quat,
-                request.duration, request.profile or self._p['pose_profile'],
-                wrench_vector(request.wrench), list(request.motion_axes),
-                {k: self._p['task_' + k] for k in TASK_TRAPEZOID_DEFAULTS},
-                self._p['wrench_ramp'])
-            traj = self._start('task', spec, 'pose goal')
-            response.accepted, response.message = True, self._describe('pose goal', traj)
-        except TrajectoryError as err:
-            self.refused_goals += 1
-            response.accepted, response.message = False, f'refused: {err}'
-        return response
-
-    def _on_load_scenario(self, request, response):
-        try:
-            scenario = self._load(request.scenario)
-            traj = self._start(scenario.kind, scenario, f'scenario {scenario.name}',
-                               source=request.scenario)
-            response.accepted, response.duration = True, traj.duration
-            response.message = self._describe(f'scenario {scenario.name}', traj)
-        except TrajectoryError as err:
-            self.refused_goals += 1
-            response.accepted, response.message = False, f'refused: {err}'
-        return response
-
-    def _joint_goal(self, trajectory, profile):
-        """Plan and start a JointTrajectory goal; return (accepted, message, duration)."""
-        points = [(stamp_seconds(pt.time_from_start), pt.positions, pt.velocities,
-                   pt.accelerations) for pt in trajectory.points]
-        profile = profile or self._p['joint_profile']
-        try:
-            if profile == 'trapezoidal' and (self.joint_limits.acceleration is None or not
-                                             np.all(np.isfinite(self.joint_limits.velocity))):
-                raise TrajectoryError(
-                    f'the trapezoidal profile needs velocity and acceleration limits, which '
-                    f'{self.robot.name} does not have; use cubic, quintic or spline')
-            specs = joint_goal_specs(self.joint_names, trajectory.joint_names, points, profile,
-                                     self._p['velocity_scale'], self._p['acceleration_scale'])
-            traj = self._start('joint', specs, 'joint goal')
-        except TrajectoryError as err:
-            self.refused_goals += 1
-            return False, f'refused: {err}', 0.0
-        return True, self._describe('joint goal', traj), traj.duration
+        if not self._ready(t):
+            self._schedule.forget()     # the next state is due
+            return
+        published, ref = self._lead or (False, None)
+        if own or not published:        # (a lead the stream did not want: the state's own)
+            published, ref = self._offer(t, stamp)
+        self._lead = None
+        if lead is not None:
+            when = Time()
+            set_stamp(when, lead)
+            self._lead = self._offer(t + (lead - ns) * 1e-9, when)
+        if published and ref is not None:   # the set-point that holds at this state
+            self.follow.on_setpoint(t, stamp, ref)
+        self._progress(t)
 
     # ------------------------------------------------------------ planning
 
@@ -458,13 +420,25 @@ class TrajectoryGenerator(LoopNode):
         """Publish the set-point(s) at node time ``t`` (s) with ``stamp``, and progress."""
         if t is None or not self._ready(t):
             return
-        if self.stream.wants(t, stamp_seconds(stamp), self.follow.active):
-            self._publish_setpoint(t, stamp)
+        published, ref = self._offer(t, stamp)
+        if published and ref is not None:
+            self.follow.on_setpoint(t, stamp, ref)
+        self._progress(t)
+
+    def _progress(self, t):
         if t >= self._next_progress:
             self._next_progress = t + PROGRESS_PERIOD
             self._pub_progress.publish(Float64(data=self.progress(t)))
 
+    def _offer(self, t, stamp):
+        """Publish the set-point of node time ``t`` if the stream wants it: return
+        ``(published, joint reference or None)``."""
+        if not self.stream.wants(t, stamp_seconds(stamp), self.follow.active):
+            return False, None
+        return True, self._publish_setpoint(t, stamp)
+
     def _publish_setpoint(self, t, stamp):
+        """Publish the set-point at ``t`` with ``stamp``; return it if it is a joint one."""
         ref = self._planners[self._active].reference(t)
         sent = []
         if self._active == 'joint':
@@ -476,8 +450,7 @@ class TrajectoryGenerator(LoopNode):
         for pub, msg in sent:
             pub.publish(msg)
         self.stream.sent(*sent)
-        if self._active == 'joint':
-            self.follow.on_setpoint(t, stamp, ref)
+        return ref if self._active == 'joint' else None
 
     def progress(self, t):
         """Fraction of the current goal done at ``t``, in [0, 1]; 1 when idle."""
