@@ -23,6 +23,7 @@ import os
 import numpy as np
 import pytest
 from hypothesis import given, HealthCheck, settings, strategies as st
+from rclpy.serialization import serialize_message
 
 from geometry_msgs.msg import WrenchStamped
 from robot_control_py import names
@@ -235,8 +236,8 @@ def test_a_controller_never_raises_and_counts_each_bad_input(executor):
     executor.add_node(node)
 
     @fuzz(150)
-    @given(st.lists(st.one_of(trajectories(), task_references(), joint_states(), wrenches()),
-                    min_size=1, max_size=6))
+    @given(st.lists(st.one_of(trajectories(), task_references(), joint_states(), wrenches(),
+                              st.binary(max_size=40)), min_size=1, max_size=6))
     def feed(messages):
         for msg in messages:
             before = node.rejected_inputs
@@ -247,8 +248,11 @@ def test_a_controller_never_raises_and_counts_each_bad_input(executor):
                 node._on_task_reference(msg)
                 bad = _refused(task_reference, msg, node.limits)
             elif isinstance(msg, JointState):
-                node._on_joint_state(msg)
+                node.inputs._on_state(serialize_message(msg))     # taken as bytes
                 bad = False                     # inactive: states are only observed
+            elif isinstance(msg, bytes):        # anything on the wire: too short is refused
+                node.inputs._on_state(msg)
+                bad = len(msg) < 12
             else:
                 node._on_wrench(msg)
                 bad = _refused(measured_wrench, msg)

@@ -33,6 +33,52 @@ def test_serialized_joint_state_is_the_message_rclpy_would_send(joints):
         assert len(data) == len(serialize_message(expected))
 
 
+def _same_state(a, b):
+    assert a.t == b.t
+    for x, y in ((a.q, b.q), (a.dq, b.dq), (a.tau, b.tau)):
+        assert (x is None) == (y is None)
+        if x is not None:
+            np.testing.assert_array_equal(x, y)
+
+
+def test_joint_state_reader_reads_what_joint_state_reads_and_refuses_the_same():
+    """JointStateReader: the sim's bytes (after the first, read from the buffer) give the
+    RobotState ``conversions.joint_state`` gives for the message, names in another order
+    included; a non-finite value is refused on the fast path too; another layout, rclpy's
+    own bytes and garbage go through the message."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    model = [f'panda_joint{i}' for i in range(1, 8)]
+    index = cv.JointIndex(model, 'panda')
+    rng = np.random.default_rng(5)
+    for names in (model, model[::-1], model + ['finger']):
+        reader = sz.JointStateReader(index)
+        writer = sz.JointStateBytes(names, '')
+        for k, t in enumerate((0.0, 0.001, 12.345678901, 4321.000000001)):
+            n = len(names)
+            state = RobotState(t=t, q=rng.normal(size=n), dq=rng.normal(size=n),
+                               tau=rng.normal(size=n) if k != 2 else None)
+            data = writer(cv.seconds_to_nanoseconds(t), state)
+            expected = cv.joint_state(deserialize_message(data, JointState), index)
+            _same_state(reader(data), expected)
+            assert reader.stamp(data) == expected.t
+            assert reader._size == (len(data) if k != 2 else reader._size)
+        bad = state.q.copy()
+        bad[3] = np.nan
+        data = writer(5, RobotState(t=0.0, q=bad, dq=state.dq, tau=state.tau))
+        assert reader._size == len(data)            # the fast path refuses it
+        with pytest.raises(ValueError, match='non-finite'):
+            reader(data)
+    msg = JointState(name=model[:6], position=[0.0] * 6, velocity=[0.0] * 6)
+    with pytest.raises(ValueError, match='missing|names'):
+        reader(serialize_message(msg))
+    msg = JointState(name=model, position=[0.5] * 7, velocity=[0.25] * 7)
+    msg.header.stamp.sec = 7
+    _same_state(reader(serialize_message(msg)), cv.joint_state(msg, index))
+    for garbage in (b'', b'\x00\x01\x00\x00' + bytes(7), bytes(range(200))):
+        with pytest.raises(ValueError):
+            reader(garbage)
+
+
 def test_serialized_wrench_is_the_message_rclpy_would_send():
     from rclpy.serialization import deserialize_message
     writer = sz.WrenchBytes('ft_sensor')

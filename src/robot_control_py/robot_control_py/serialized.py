@@ -4,7 +4,9 @@ rclpy's ``Publisher.publish(msg)`` converts a Python message field by field (joi
 and strings every time, about 13-23 us a message here, more with cold caches);
 ``Publisher.publish(bytes)`` hands the serialised form to rmw as it is. The loop nodes
 publish their per-period messages this way: the sim its JointState and WrenchStamped, the
-controllers their JointCommand and ControllerState, the generator its set-points.
+controllers their JointCommand and ControllerState, the generator its set-points. The
+controllers take ``/joint_states`` as bytes too (``JointStateReader``): a state with the
+layout of the last one is read without building the message.
 """
 
 import re
@@ -12,9 +14,13 @@ import struct
 
 import numpy as np
 
-from robot_control_py.conversions import (fill_controller_state, float_array,
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+from robot_control_py.conversions import (fill_controller_state, float_array, joint_state,
                                           joint_trajectory, NS_PER_S, stamp_nanoseconds,
                                           task_reference_msg)
+from robot_control_py.laws.base import RobotState
 from robot_control_py.spatial import matrix_quaternion
 
 _SCALARS = {'boolean': ('<?', 1), 'octet': ('<B', 1), 'uint8': ('<B', 1), 'int8': ('<b', 1),
@@ -130,6 +136,91 @@ class MessageWriter:
             else:
                 view[:] = value
         return bytes(buf)
+
+
+class JointStateReader:
+    """``/joint_states`` as CDR bytes -> ``RobotState``, as ``conversions.joint_state`` reads it.
+
+    A state whose bytes have the layout of the last one read through the message (the same
+    length, frame, names and sizes: what one sim publishes) is read from the buffer: its
+    positions, velocities and efforts in place, the same checks (finite). Anything else is
+    deserialised and goes through ``conversions.joint_state``; the layout is learnt from
+    it when its bytes are exactly those ``MessageWriter`` would write.
+
+    Parameters
+    ----------
+    index : JointIndex
+    strict : bool
+        As ``conversions.joint_state``.
+    """
+
+    _FIELDS = ('position', 'velocity', 'effort')
+
+    def __init__(self, index, strict=True):
+        self.index, self.strict = index, strict
+        self._size = -1
+        self._fixed = ()                # (offset, bytes) that must match
+        self._arrays = ()               # (offset, count) of position, velocity, effort
+        self._idx = None
+        self._tau = False
+
+    @staticmethod
+    def _stamp(data):
+        if len(data) < 12:
+            raise ValueError(f'{len(data)} bytes are not a JointState')
+        return struct.unpack_from('<iI', data, 4)
+
+    @classmethod
+    def stamp_ns(cls, data):
+        """Header stamp (int ns) of JointState bytes; ValueError if too short."""
+        sec, nsec = cls._stamp(data)
+        return sec * NS_PER_S + nsec
+
+    @classmethod
+    def stamp(cls, data):
+        """Header stamp of JointState bytes, s (as ``conversions.stamp_seconds``)."""
+        sec, nsec = cls._stamp(data)
+        return sec + 1e-9 * nsec
+
+    def __call__(self, data):
+        """Bytes -> ``RobotState`` in model order; ValueError as ``joint_state`` (or for
+        bytes that are not a JointState)."""
+        if len(data) == self._size and all(data.startswith(b, i) for i, b in self._fixed):
+            (p, n), (v, _), (e, _) = self._arrays
+            q = np.frombuffer(data, '<f8', n, p)
+            dq = np.frombuffer(data, '<f8', n, v)
+            idx = self._idx
+            q, dq = (q.copy(), dq.copy()) if idx is None else (q[idx], dq[idx])
+            tau = None
+            if self._tau:
+                tau = np.frombuffer(data, '<f8', n, e)
+                tau = tau.copy() if idx is None else tau[idx]
+            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+                raise ValueError('non-finite position or velocity')
+            return RobotState(self.stamp(data), q, dq, tau)
+        try:
+            msg = deserialize_message(bytes(data), JointState)
+        except Exception:                           # noqa: B902 - rclpy raises several
+            raise ValueError(f'{len(data)} bytes that are not a JointState') from None
+        state = joint_state(msg, self.index, strict=self.strict)
+        self._learn(data, msg)
+        return state
+
+    def _learn(self, data, msg):
+        n = len(msg.name)
+        if not n or len(msg.position) != n or len(msg.velocity) != n:
+            return
+        writer = MessageWriter(msg, self._FIELDS)
+        template = bytes(writer._buf)
+        if template[12:] != bytes(data[12:]):
+            return                  # other padding or encoding: keep reading messages
+        slots = [writer._slots[f] for f in self._FIELDS]
+        cuts = [12] + [x for off, _, k in slots for x in (off, off + 8 * k)] + [len(template)]
+        self._fixed = tuple((a, template[a:b]) for a, b in zip(cuts[::2], cuts[1::2]) if b > a)
+        self._arrays = tuple((off, k) for off, _, k in slots)
+        self._idx = self.index.gather(msg.name)
+        self._tau = len(msg.effort) == n
+        self._size = len(template)
 
 
 class JointStateBytes:

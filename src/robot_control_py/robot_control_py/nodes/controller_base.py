@@ -2,7 +2,7 @@
 
 Collaborators: the parameters (``params.ParameterTable`` from ``controller_specs`` and the
 subclass's ``law_specs``), the control cycle (``cycle.ControlCycle``, ROS-free), the switching
-protocol (``switching.ActivationClient``) and the message conversions (``conversions``).
+protocol (``switching.ActivationClient``), the conversions (``conversions``, ``serialized``).
 Inputs: ``/joint_states``, ``/joint_reference`` or ``/task_reference``, optionally
 ``/ft_sensor/wrench``, subscribed only while the node activates or commands
 (``loop_inputs``); bad messages are rejected and counted, nothing else changes. While the
@@ -150,12 +150,13 @@ class ControllerNode(LoopNode):
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self._pending = None            # (model, law) built by the validation, to commit
         self.index = JointIndex(self.joint_names, values['robot'])
+        self.states = serialized.JointStateReader(self.index)   # /joint_states bytes
         self.cycle = ControlCycle(
             self.make_law(values, self.model), self.model.robot, fallback=self._fallback,
             log=self._log_event, wrench_timeout=values.get('wrench_timeout', 0.05))
         self.rejected = {'joint_states': 0, 'reference': 0, 'wrench': 0}
         self.last_rejection = ''
-        self._state_msg = None          # last JointState (kept raw while inactive)
+        self._state_msg = None          # last /joint_states message, as bytes
         self.sync = ReferenceSync()     # reference_sync_period
         self._resets = conversions.SimResets()
         self._reset_time = 0.0          # references stamped before this (a sim reset) are old
@@ -217,8 +218,7 @@ class ControllerNode(LoopNode):
         self._state_bytes = serialized.ControllerStateBytes(self._state_out, self._fill_status)
 
     def _create_interfaces(self):
-        # States, references and the wrench only while activating or commanding (LoopInputs).
-        self.inputs = LoopInputs(self)
+        self.inputs = LoopInputs(self)  # states, references, wrench: while activating/commanding
         self.create_subscription(SimStatus, names.SIM_STATUS, self._on_sim_status, 10)
         depth = names.LOOP_HISTORY      # a recorder may read them seconds late
         self._cmd_pub = self.create_publisher(JointCommand, names.CONTROLLER_COMMANDS, depth)
@@ -395,13 +395,13 @@ class ControllerNode(LoopNode):
 
     # -- inputs -----------------------------------------------------------------------------
 
-    def _on_joint_state(self, msg):
-        self._state_msg = msg
+    def _on_joint_state(self, data, t):     # bytes stamped t (s), from LoopInputs
+        self._state_msg = data
         self.inputs.state_arrived()
         if self.commanding:
-            self.inputs.answer(msg)
+            self.inputs.answer(data)
         else:
-            self.cycle.observe(stamp_seconds(msg.header.stamp))
+            self.cycle.observe(t)
 
     def _on_joint_reference(self, msg):
         self._take_reference(msg, conversions.joint_reference, self.index, self.limits)
@@ -439,11 +439,11 @@ class ControllerNode(LoopNode):
 
     # -- the control cycle ------------------------------------------------------------------
 
-    def _control(self, msg):
-        """One cycle: convert the state, run the cycle, publish command and state."""
+    def _control(self, data):
+        """One cycle: read the state (bytes), run the cycle, publish command and state."""
         t0 = time.perf_counter()
         try:
-            state = conversions.joint_state(msg, self.index)
+            state = self.states(data)
         except ValueError as exc:
             self._reject('joint_states', str(exc))
             return
@@ -455,7 +455,7 @@ class ControllerNode(LoopNode):
             except ValueError as exc:
                 self._reject('joint_states', f'the law refused the state: {exc}')
                 return
-            ns = conversions.stamp_nanoseconds(msg.header.stamp)
+            ns = self.states.stamp_ns(data)
             self._cmd_pub.publish(self._cmd_bytes(ns, self._command_mode, out.command))
             self._answered += 1
             self._cycle_times.add(time.perf_counter() - t0)

@@ -21,7 +21,6 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from robot_control_py import names
-from robot_control_py.conversions import stamp_seconds
 from robot_interfaces_msgs.msg import ReferenceStream, TaskReference as TaskReferenceMsg
 
 #: s (wall clock) the activation waits for a first state before it asks the sim anyway.
@@ -34,8 +33,9 @@ class LoopInputs:
     Parameters
     ----------
     node : ControllerNode
-        The node: its ``_on_joint_state``, ``_on_joint_reference``, ``_on_task_reference``
-        and ``_on_wrench`` take the messages, ``_ask_sim`` asks the sim for the switch;
+        The node: its ``_on_joint_state`` (bytes and stamp), ``_on_joint_reference``,
+        ``_on_task_reference`` and ``_on_wrench`` take the messages (``states`` reads the
+        stamp of the bytes), ``_ask_sim`` asks the sim for the switch;
         ``_state_msg`` (the latest state) and ``sync`` are cleared when the inputs close.
 
     Attributes
@@ -75,7 +75,7 @@ class LoopInputs:
         """Run the node's cycle on state ``msg`` now, or once the inputs it waits for have
         come (``node.sync``, lockstep)."""
         node = self.node
-        if not node.sync.hold_back(msg, stamp_seconds(msg.header.stamp)):
+        if not node.sync.hold_back(msg, node.states.stamp(msg)):
             node._control(msg)
 
     def released(self, state):
@@ -129,8 +129,9 @@ class LoopInputs:
             return
         node, sub = self.node, self._subscribe
         # Depth 1: after a stall the node answers the newest state, never a backlog of old
-        # ones (a command computed from a stale state is worse than none).
-        subs = [sub(JointState, names.JOINT_STATES, node._on_joint_state, 1),
+        # ones (a command computed from a stale state is worse than none). Bytes: the node
+        # reads them (``node.states``, serialized.JointStateReader).
+        subs = [sub(JointState, names.JOINT_STATES, self._on_state, 1, raw=True),
                 sub(JointTrajectory, names.JOINT_REFERENCE, node._on_joint_reference, 10)]
         if node.REFERENCE == 'task':
             subs.append(sub(TaskReferenceMsg, names.TASK_REFERENCE, node._on_task_reference,
@@ -139,7 +140,16 @@ class LoopInputs:
             subs.append(sub(WrenchStamped, names.WRENCH, node._on_wrench, 10))
         self._subs = subs
 
-    def _subscribe(self, msg_type, topic, callback, depth):
+    def _on_state(self, data):
+        """/joint_states bytes: to the node with their stamp, or rejected (too short)."""
+        try:
+            t = self.node.states.stamp(data)
+        except ValueError as exc:
+            self.node._reject('joint_states', str(exc))
+            return
+        self.node._on_joint_state(data, t)
+
+    def _subscribe(self, msg_type, topic, callback, depth, raw=False):
         """A subscription whose callback ignores what a destroyed one still delivers (the
         EventsExecutor runs a callback queued before ``destroy_subscription``)."""
         generation = self._generation
@@ -147,7 +157,7 @@ class LoopInputs:
         def take(msg):
             if self._generation == generation:
                 callback(msg)
-        return self.node.create_subscription(msg_type, topic, take, depth)
+        return self.node.create_subscription(msg_type, topic, take, depth, raw=raw)
 
     def _close(self):
         """Drop the subscriptions and the state kept: a later activation starts afresh."""
