@@ -98,6 +98,9 @@ def loops(duration=5.0):
 #: Issue 15 item 2: the full launcher in lockstep, separate processes / one process.
 RTF_TARGET = {'processes': 1.0, 'one_process': 2.0}
 SCENARIOS = ('joint_step', 'cartesian_line', 'chalkboard')
+#: Runs per scenario and mode in the report (the median is reported): single runs of the
+#: same code vary by up to 1.7x within minutes on the 2-core VM.
+REPEAT = 3
 
 
 def run(quick, log, domain_id=None):
@@ -106,17 +109,20 @@ def run(quick, log, domain_id=None):
     from common import ros_environment
     env, domain = ros_environment(domain_id)
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
-    duration = 1.5 if quick else 3.0
+    duration, repeat = (1.5, 1) if quick else (3.0, REPEAT)
     log(f'  {", ".join(SCENARIOS)}: {duration:g} s of sim time each, all five controllers, '
-        f'the generator and the recorder; ROS_DOMAIN_ID {domain}')
+        f'the generator and the recorder, median of {repeat} run(s); ROS_DOMAIN_ID {domain}')
     runs = []
     for scenario in SCENARIOS:
         for mode in ('processes', 'one_process'):
-            rtf, wall, sim = launcher_rtf(scenario, mode == 'one_process', duration)
+            tries = sorted(launcher_rtf(scenario, mode == 'one_process', duration)
+                           for _ in range(repeat))
+            rtf, wall, sim = tries[len(tries) // 2]
             log(f'  [{scenario}, {mode}] real-time factor {rtf:.2f} ({sim:.2f} s of sim time '
-                f'in {wall:.1f} s of wall time)')
+                f'in {wall:.1f} s of wall time; runs '
+                f'{", ".join(f"{t[0]:.2f}" for t in tries)})')
             runs.append({'scenario': scenario, 'mode': mode, 'rtf': rtf, 'wall_s': wall,
-                         'sim_s': sim})
+                         'sim_s': sim, 'rtf_runs': [t[0] for t in tries]})
     targets = [{'section': 'launcher', 'name': f'launcher lockstep joint_step, '
                 f'{r["mode"].replace("_", " ")}: real-time factor',
                 'target': f'>= {RTF_TARGET[r["mode"]]:g}', 'measured': r['rtf'], 'unit': '',
@@ -134,12 +140,13 @@ def markdown(section, title, machine_line=()):
              'controllers; the recorder in the launcher), as separate processes and with '
              '`--one-process`. Real-time factor: sim seconds over wall seconds of the '
              'recorded /joint_states, from 0.2 s into the scenario to its end (start-up and '
-             'the hand-over excluded). Targets (joint_step): 1.0 in separate processes, 2.0 '
-             'in one process.']
+             'the hand-over excluded); the median of the runs (sim and wall s of that run). '
+             'Targets (joint_step): 1.0 in separate processes, 2.0 in one process.']
     lines += list(machine_line) + ['']
     lines.append(markdown_table(
-        ['scenario', 'mode', 'real-time factor', 'sim s', 'wall s'],
-        [[r['scenario'], r['mode'].replace('_', ' '), fmt(r['rtf']), fmt(r['sim_s']),
+        ['scenario', 'mode', 'real-time factor', 'runs', 'sim s', 'wall s'],
+        [[r['scenario'], r['mode'].replace('_', ' '), fmt(r['rtf']),
+          ', '.join(fmt(x) for x in r.get('rtf_runs', [r['rtf']])), fmt(r['sim_s']),
           fmt(r['wall_s'])] for r in section['runs']]))
     return lines
 
