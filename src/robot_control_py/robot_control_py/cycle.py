@@ -35,6 +35,7 @@ runs one cycle and returns the command:
   pass), running metrics since the hand-over and the achieved rate in state time.
 """
 
+import bisect
 from dataclasses import dataclass
 import math
 
@@ -236,9 +237,7 @@ class ControlCycle:
             'reference' if it is of the law's kind, 'posture' for a ``JointReference`` to a
             task law, 'ignored' otherwise (a ``TaskReference`` to a joint law).
         """
-        kind = 'joint' if isinstance(reference, JointReference) else 'task'
-        what = ('reference' if kind == self.law.reference_kind else
-                'posture' if kind == 'joint' else 'ignored')
+        what = self._route(reference)
         if what == 'ignored':
             return what
         t = self.t_state
@@ -246,26 +245,33 @@ class ControlCycle:
                 and t + AHEAD_TOLERANCE < stamp <= t + self.ahead):
             if len(self._ahead) >= AHEAD_MAX:
                 self._ahead.pop(0)
-            self._ahead.append((stamp, reference))
-            self._ahead.sort(key=lambda item: item[0])
+            bisect.insort(self._ahead, (stamp, reference), key=lambda item: item[0])
         else:
-            self._store(reference, t)
+            self._store(what, reference, t)
         return what
 
-    def _store(self, reference, t):
-        if isinstance(reference, JointReference) and self.law.reference_kind == 'task':
+    def _route(self, reference):
+        """'reference', 'posture' or 'ignored': what ``reference`` is to the current law."""
+        kind = 'joint' if isinstance(reference, JointReference) else 'task'
+        if kind == self.law.reference_kind:
+            return 'reference'
+        return 'posture' if kind == 'joint' else 'ignored'
+
+    def _store(self, what, reference, t):
+        if what == 'posture':
             self._posture_pending = reference
         else:
             self._pending, self._pending_t = reference, t
 
     def _arrive(self, t):
         """The references waiting for a state at ``t`` (s) become the next ones; those
-        from more than ``ahead`` before it (before a deactivation) are dropped."""
+        from more than ``ahead`` before it (before a deactivation) are dropped, and so are
+        those the law, changed meanwhile, would ignore."""
         while self._ahead and self._ahead[0][0] <= t + AHEAD_TOLERANCE:
             stamp, reference = self._ahead.pop(0)
-            fits = isinstance(reference, JointReference) or self.law.reference_kind == 'task'
-            if fits and stamp >= t - self.ahead:    # (the law may have changed kind)
-                self._store(reference, stamp)
+            what = self._route(reference)
+            if what != 'ignored' and stamp >= t - self.ahead:
+                self._store(what, reference, stamp)
 
     def forget_references(self):
         """Drop the offered references and posture not used yet (a sim reset made them old):

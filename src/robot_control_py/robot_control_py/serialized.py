@@ -56,15 +56,17 @@ class MessageWriter:
     views : dict
         Path -> ndarray view into the buffer (float64 fields, shape (n,) or (1,)), or the
         (offset, struct format) of another number.
+    slots : dict
+        Path -> ``(offset, struct format, count)`` of each variable field in the buffer.
     """
 
     def __init__(self, msg, variable=()):
         self.variable = set(variable) | {'header.stamp'}
         self._buf = bytearray(b'\x00\x01\x00\x00')      # encapsulation: CDR_LE
-        self._slots = {}
+        self.slots = {}
         self._walk(msg, '')
         self.views = {}
-        for path, (offset, fmt, n) in self._slots.items():
+        for path, (offset, fmt, n) in self.slots.items():
             self.views[path] = (np.frombuffer(self._buf, '<f8', n, offset) if fmt == '<d'
                                 else (offset, fmt))
         self._by_keyword = {path.replace('.', '__'): v for path, v in self.views.items()}
@@ -86,7 +88,7 @@ class MessageWriter:
             path, value = prefix + name, getattr(msg, name)
             if path == 'header.stamp':
                 self._align(4)
-                self._slots[path] = (len(self._buf), '<iI', 1)
+                self.slots[path] = (len(self._buf), '<iI', 1)
                 self._buf += bytes(8)
             elif '/' in kind and not kind.startswith('sequence'):
                 self._walk(value, path + '.')
@@ -112,16 +114,21 @@ class MessageWriter:
                 if path in self.variable:
                     if fmt != '<d':
                         raise ValueError(f'{path}: only float64 sequences may vary')
-                    self._slots[path] = (len(self._buf), fmt, len(value))
+                    self.slots[path] = (len(self._buf), fmt, len(value))
                 self._buf += b''.join(struct.pack(fmt, v) for v in value)
             elif kind in _SCALARS:
                 fmt, size = _SCALARS[kind]
                 self._align(size)
                 if path in self.variable:
-                    self._slots[path] = (len(self._buf), fmt, 1)
+                    self.slots[path] = (len(self._buf), fmt, 1)
                 self._buf += struct.pack(fmt, value)
             else:
                 raise ValueError(f'{path}: {kind} is not supported')
+
+    @property
+    def template(self):
+        """The bytes as laid out, with the values last written (the given ones at first)."""
+        return bytes(self._buf)
 
     def bytes(self, stamp_ns, **values):
         """The message stamped ``stamp_ns`` (int ns) with ``values`` (path -> number or
@@ -211,10 +218,10 @@ class JointStateReader:
         if not n or len(msg.position) != n or len(msg.velocity) != n:
             return
         writer = MessageWriter(msg, self._FIELDS)
-        template = bytes(writer._buf)
+        template = writer.template
         if template[12:] != bytes(data[12:]):
             return                  # other padding or encoding: keep reading messages
-        slots = [writer._slots[f] for f in self._FIELDS]
+        slots = [writer.slots[f] for f in self._FIELDS]
         cuts = [12] + [x for off, _, k in slots for x in (off, off + 8 * k)] + [len(template)]
         self._fixed = tuple((a, template[a:b]) for a, b in zip(cuts[::2], cuts[1::2]) if b > a)
         self._arrays = tuple((off, k) for off, _, k in slots)

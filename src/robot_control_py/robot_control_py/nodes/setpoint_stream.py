@@ -87,7 +87,7 @@ class SetPointStream:
         """Publish the last two set-points' messages again (a repeated state, sync_to_states:
         the state's own set-point and the one ahead)."""
         if self.streaming:
-            for pairs in list(self._sent):
+            for pairs in self._sent:
                 for pub, msg in pairs:
                     pub.publish(msg)
 
