@@ -311,14 +311,18 @@ def test_the_sim_command_path_keeps_every_limit(hand_sim):
     seen = {'stops': 0, 'periods': 0}
 
     @fuzz(40)
-    @given(st.lists(commands(), max_size=12), st.data())
+    @given(st.lists(st.one_of(commands(), st.binary(max_size=200)), max_size=12), st.data())
     def drive(noise, data):
         sim._on_reset(ResetSim.Request(), ResetSim.Response())
         assert sim.core.stop is None
         for msg in noise:
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(sim._stamp_ns, 10 ** 9)
             before = sim.rejected_commands
-            sim._on_command(msg)
+            if isinstance(msg, bytes):          # not a JointCommand: rejected, counted
+                sim._on_command(msg)
+                assert sim.rejected_commands == before + 1
+                continue
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(sim._stamp_ns, 10 ** 9)
+            sim._on_command(serialize_message(msg))     # the sim reads the bytes
             assert sim.rejected_commands == before + _malformed(msg, sim)
             _check_actuators(sim)
         scale = data.draw(st.sampled_from([0.5, 1.0, 1.9]))
@@ -328,7 +332,7 @@ def test_the_sim_command_path_keeps_every_limit(hand_sim):
                                   for s, limit in zip(signs, ROBOT.effort_limit)])
         for _ in range(data.draw(st.integers(1, 600))):
             held.header.stamp.sec, held.header.stamp.nanosec = divmod(sim._stamp_ns, 10 ** 9)
-            sim._on_command(held)
+            sim._on_command(serialize_message(held))
             _check_actuators(sim)
             if sim.core.stop is not None:
                 seen['stops'] += 1

@@ -79,6 +79,48 @@ def test_joint_state_reader_reads_what_joint_state_reads_and_refuses_the_same():
             reader(garbage)
 
 
+def _fields(msg):
+    return (msg.controller, msg.mode, tuple(msg.name), list(msg.data), msg.token,
+            msg.max_age, cv.stamp_nanoseconds(msg.header.stamp))
+
+
+def _read_fields(f):
+    return (f.controller, f.mode, tuple(f.name), list(f.data), f.token, f.max_age,
+            f.stamp_ns)
+
+
+def test_joint_command_reader_reads_every_field_the_message_has():
+    """JointCommandReader: a controller's bytes (CommandBytes; after the first, read from
+    the buffer) give the fields of the message they deserialise to, with the token,
+    max_age, stamp and values changing between commands; another controller's, mode's or
+    name list's bytes, rclpy's own bytes and garbage go through the message (or are
+    refused: ValueError)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    model = [f'panda_joint{i}' for i in range(1, 8)]
+    rng = np.random.default_rng(3)
+    reader = sz.JointCommandReader()
+    for controller, names in (('joint_pid_controller', model), ('impedance', model[::-1]),
+                              ('x', [])):
+        msg = JointCommand(controller=controller, name=names, max_age=0.004)
+        writer = sz.CommandBytes(msg)
+        for k in range(4):
+            msg.token, msg.max_age = 2 ** 64 - 1 - k, 0.001 * k
+            data = writer(12_345_678_901 + k, 'effort', rng.normal(size=7))
+            expected = deserialize_message(data, JointCommand)
+            fields = reader(data)
+            assert _read_fields(fields) == _fields(expected)
+            assert reader._size == len(data)        # learnt at the first, fast after it
+            assert isinstance(fields.data, np.ndarray) and fields.data.flags.writeable
+    msg = JointCommand(controller='x', mode='velocity', data=[0.5] * 7, token=9)
+    msg.header.stamp.sec = 3
+    assert _read_fields(reader(serialize_message(msg))) == _fields(msg)    # the same size
+    msg.mode = 'effort'
+    assert _read_fields(reader(serialize_message(msg))) == _fields(msg)
+    for garbage in (b'', b'\x00\x01\x00\x00' + bytes(7), bytes(range(200))):
+        with pytest.raises(ValueError, match='not a JointCommand'):
+            reader(garbage)
+
+
 def test_serialized_wrench_is_the_message_rclpy_would_send():
     from rclpy.serialization import deserialize_message
     writer = sz.WrenchBytes('ft_sensor')

@@ -5,8 +5,9 @@ and strings every time, about 13-23 us a message here, more with cold caches);
 ``Publisher.publish(bytes)`` hands the serialised form to rmw as it is. The loop nodes
 publish their per-period messages this way: the sim its JointState and WrenchStamped, the
 controllers their JointCommand and ControllerState, the generator its set-points. The
-controllers take ``/joint_states`` as bytes too (``JointStateReader``): a state with the
-layout of the last one is read without building the message.
+controllers and the generator take ``/joint_states`` as bytes too (``JointStateReader``),
+and the sim its commands (``JointCommandReader``): a message with the layout of the last
+one is read without building the message.
 """
 
 import re
@@ -22,6 +23,7 @@ from robot_control_py.conversions import (fill_controller_state, float_array, jo
                                           task_reference_msg)
 from robot_control_py.laws.base import RobotState
 from robot_control_py.spatial import matrix_quaternion
+from robot_interfaces_msgs.msg import JointCommand
 
 _SCALARS = {'boolean': ('<?', 1), 'octet': ('<B', 1), 'uint8': ('<B', 1), 'int8': ('<b', 1),
             'int32': ('<i', 4), 'uint32': ('<I', 4), 'int64': ('<q', 8), 'uint64': ('<Q', 8),
@@ -222,11 +224,92 @@ class JointStateReader:
         if template[12:] != bytes(data[12:]):
             return                  # other padding or encoding: keep reading messages
         slots = [writer.slots[f] for f in self._FIELDS]
-        cuts = [12] + [x for off, _, k in slots for x in (off, off + 8 * k)] + [len(template)]
-        self._fixed = tuple((a, template[a:b]) for a, b in zip(cuts[::2], cuts[1::2]) if b > a)
+        self._fixed = _fixed_fragments(template, slots)
         self._arrays = tuple((off, k) for off, _, k in slots)
         self._idx = self.index.gather(msg.name)
         self._tau = len(msg.effort) == n
+        self._size = len(template)
+
+
+def _fixed_fragments(template, slots):
+    """``(offset, bytes)`` of a template outside its stamp and the ``slots``
+    (``(offset, struct format, count)``, in buffer order): what must match for the bytes of
+    another message to have the same layout."""
+    cuts = [12]
+    for off, fmt, k in slots:
+        cuts += [off, off + struct.calcsize(fmt) * k]
+    cuts.append(len(template))
+    return tuple((a, template[a:b]) for a, b in zip(cuts[::2], cuts[1::2]) if b > a)
+
+
+class CommandFields:
+    """What the sim checks of one JointCommand (``JointCommandReader``).
+
+    Attributes
+    ----------
+    controller, mode : str
+    name : sequence of str
+        Joint names (empty: the model order).
+    data : ndarray, shape (len(data),)
+        Command values in the message's order (N m or rad/s).
+    token : int
+    max_age : float
+        s of sim time.
+    stamp_ns : int
+        ``header.stamp``, ns.
+    """
+
+    __slots__ = ('controller', 'mode', 'name', 'data', 'token', 'max_age', 'stamp_ns')
+
+    def __init__(self, controller, mode, name, data, token, max_age, stamp_ns):
+        self.controller, self.mode, self.name, self.data = controller, mode, name, data
+        self.token, self.max_age, self.stamp_ns = token, max_age, stamp_ns
+
+
+class JointCommandReader:
+    """robot_interfaces_msgs/JointCommand as CDR bytes -> :class:`CommandFields`.
+
+    Bytes with the layout of the last command read through the message (the same length,
+    controller, mode and names; what one controller publishes) are read from the buffer:
+    stamp, data, token and max_age. Anything else is deserialised; the layout is learnt
+    from it when its bytes are exactly those ``MessageWriter`` would write. The values are
+    not checked here (the sim checks them, whichever path they came by).
+    """
+
+    _FIELDS = ('data', 'token', 'max_age')
+
+    def __init__(self):
+        self._size = -1
+        self._fixed = ()
+        self._known = None              # (controller, mode, name) of the layout
+        self._slots = ()
+
+    def __call__(self, data):
+        """Bytes -> :class:`CommandFields`; ValueError for bytes that are not a
+        JointCommand."""
+        if len(data) == self._size and all(data.startswith(b, i) for i, b in self._fixed):
+            (d, _, n), (t, tf, _), (a, af, _) = self._slots
+            sec, nsec = struct.unpack_from('<iI', data, 4)
+            return CommandFields(*self._known, np.frombuffer(data, '<f8', n, d).copy(),
+                                 struct.unpack_from(tf, data, t)[0],
+                                 struct.unpack_from(af, data, a)[0], sec * NS_PER_S + nsec)
+        try:
+            msg = deserialize_message(bytes(data), JointCommand)
+        except Exception:                           # noqa: B902 - rclpy raises several
+            raise ValueError(f'{len(data)} bytes that are not a JointCommand') from None
+        self._learn(data, msg)
+        return CommandFields(msg.controller, msg.mode, list(msg.name),
+                             np.asarray(msg.data, dtype=float), msg.token, msg.max_age,
+                             stamp_nanoseconds(msg.header.stamp))
+
+    def _learn(self, data, msg):
+        writer = MessageWriter(msg, self._FIELDS)
+        template = writer.template
+        if template[12:] != bytes(data[12:]):
+            return                  # other padding or encoding: keep reading messages
+        self._slots = tuple(writer.slots[f] for f in self._FIELDS)
+        self._fixed = _fixed_fragments(template, self._slots)
+        self._known = (msg.controller, msg.mode, tuple(msg.name))
         self._size = len(template)
 
 

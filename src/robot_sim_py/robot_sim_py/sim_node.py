@@ -34,12 +34,12 @@ from std_srvs.srv import SetBool, Trigger
 from robot_control_py import health, names
 from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import (command_data, JointIndex, seconds_to_nanoseconds,
-                                          set_stamp, stamp_nanoseconds, wrench_vector)
+                                          set_stamp, wrench_vector)
 from robot_control_py.diagnostics import DiagnosticsPublisher
 from robot_control_py.model import robot_names
 from robot_control_py.params import Bool, Float, FloatArray, Int, ParameterTable, String
 from robot_control_py.ros_env import run
-from robot_control_py.serialized import JointStateBytes, WrenchBytes
+from robot_control_py.serialized import JointCommandReader, JointStateBytes, WrenchBytes
 from robot_interfaces_msgs.msg import JointCommand, SimStatus
 from robot_interfaces_msgs.srv import ApplyWrench, ResetSim, SwitchController
 from robot_sim_py.sim_core import SimCore, SimDiverged
@@ -259,6 +259,7 @@ class SimNode(LoopNode):
         self._bound_node = ''         # node name of the activated controller
         self._command_topic = names.JOINT_COMMANDS
         self._command_sub = None
+        self._commands = JointCommandReader()
         self._trips = {}              # controller -> sim time of its last protective stop
         self._foreign = []            # the writers, when more than one publishes on the topic
         self._stop_reported = False
@@ -431,9 +432,15 @@ class SimNode(LoopNode):
             self._syncing_params = False
 
     # -------------------------------------------------------------------- commands
-    def _on_command(self, msg):
-        """Check a JointCommand and store it as the latest one (applied by the loop)."""
+    def _on_command(self, data):
+        """Check a JointCommand (bytes) and store it as the latest one (applied by the
+        loop)."""
         if self._destroyed:
+            return
+        try:
+            msg = self._commands(data)
+        except ValueError as e:
+            self._reject_command(f'rejected command: {e}')
             return
         try:
             if msg.mode != self._mode:
@@ -458,7 +465,7 @@ class SimNode(LoopNode):
             with self._cond:
                 self.ignored_commands += 1
             return
-        stamp = stamp_nanoseconds(msg.header.stamp)
+        stamp = msg.stamp_ns
         now = time.monotonic()
         with self._cond:
             self._record_latency(stamp, now)
@@ -577,8 +584,9 @@ class SimNode(LoopNode):
             self.destroy_subscription(sub)
             self._command_sub = sub = None
         if sub is None and want is not None:
+            # Bytes: serialized.JointCommandReader reads them (the same checks follow).
             self._command_sub = self.create_subscription(JointCommand, want, self._on_command,
-                                                         QoSProfile(depth=10))
+                                                         QoSProfile(depth=10), raw=True)
 
     def _reactivate(self, why):
         """The active controller must activate again (new token) before it commands."""

@@ -32,7 +32,7 @@ from robot_interfaces_msgs.srv import JointGoal, LoadScenario, PoseGoal
 
 from robot_control_py import names
 from robot_control_py.base_node import LoopNode
-from robot_control_py.conversions import (joint_state, JointIndex, ReferenceLimits,
+from robot_control_py.conversions import (JointIndex, ReferenceLimits,
                                           SimResets, seconds_to_nanoseconds, set_stamp,
                                           stamp_nanoseconds, stamp_seconds)
 from robot_control_py.laws.base import JointReference, RobotState
@@ -44,7 +44,8 @@ from robot_control_py.nodes.setpoint_stream import (SetPointStream, stream_probl
                                                     SyncSchedule)
 from robot_control_py.params import ParameterTable
 from robot_control_py.ros_env import run
-from robot_control_py.serialized import JointTrajectoryBytes, TaskReferenceBytes
+from robot_control_py.serialized import (JointStateReader, JointTrajectoryBytes,
+                                         TaskReferenceBytes)
 from robot_control_py.trajectory.goals import implied_task_reference, robot_joint_limits
 from robot_control_py.trajectory.profiles import Hold, MultiSegment
 from robot_control_py.trajectory.scenario import load_scenario, Planner
@@ -139,8 +140,11 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
         self._pub_progress = self.create_publisher(Float64, names.TRAJECTORY_PROGRESS, 10)
         self.stream = SetPointStream(self, 1.0 / self._p['rate'], self._sync,
                                      self._p['yield_after'])
+        # Bytes (serialized.JointStateReader): a state is read without building the message.
+        self._states = JointStateReader(self.index, strict=False)
         self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_states,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+                                 raw=True)
         self.create_subscription(JointTrajectory, names.JOINT_GOAL_TOPIC, self._on_goal_topic, 10)
         self.create_service(JointGoal, names.SRV_JOINT_GOAL, self._on_joint_goal)
         self.create_service(PoseGoal, names.SRV_POSE_GOAL, self._on_pose_goal)
@@ -209,21 +213,25 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
 
     # ------------------------------------------------------------ inputs
 
-    def _on_joint_states(self, msg):
+    def _on_joint_states(self, data):
+        """/joint_states bytes: the measured state, and in sync_to_states its set-points."""
         try:
-            state = joint_state(msg, self.index, strict=False)
+            state = self._states(data)
+            ns = JointStateReader.stamp_ns(data)
         except ValueError as err:
             self.rejected_inputs += 1
             self.get_logger().warn(f'rejected {names.JOINT_STATES} message: {err}',
                                    throttle_duration_sec=5.0)
             return
         self._measured = (state.q, state.dq)
-        self._state_ns = stamp_nanoseconds(msg.header.stamp)
+        self._state_ns = ns
         if not self._clock_checked:
-            self._check_clock(self._state_ns)
+            self._check_clock(ns)
         self.follow.on_state(state)
         if self._sync:
-            self._on_state_stamp(msg.header.stamp)
+            stamp = Time()
+            set_stamp(stamp, ns)
+            self._on_state_stamp(stamp)
 
     def _check_clock(self, state_ns):
         """Warn once when the sim's stamps are not this node's time (use_sim_time false)."""
