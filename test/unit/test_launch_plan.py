@@ -45,7 +45,7 @@ def test_environment_goes_to_the_sim_and_the_push_to_the_schedule():
     p = plan('--scenario', 'chalkboard', '--lockstep', '--only-used')
     assert p.params['sim'] == {'robot': 'panda', 'lockstep': True, 'surface': 'table',
                                'surface_offset': 0.30, 'surface_friction': 0.3,
-                               'clock_divider': 10}       # nothing in lockstep runs on /clock
+                               'clock_divider': 50}       # nothing in lockstep runs on /clock
     w = plan('--scenario', 'tilted_plane')
     assert w.params['sim']['surface'] == 'plane'
     assert w.params['sim']['surface_normal'] == pytest.approx(

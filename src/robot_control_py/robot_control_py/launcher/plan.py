@@ -18,7 +18,7 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 DESCRIPTION = ('Run a scenario: sim, trajectory generator and controllers, then results, '
                'plots, recording.')
 #: Lockstep: the sim publishes /clock every this many periods (the sim's clock_divider).
-LOCKSTEP_CLOCK_DIVIDER = 10
+LOCKSTEP_CLOCK_DIVIDER = 50
 SCENARIOS = ('joint_step, joint_via_points, cartesian_line, figure_eight, chalkboard, '
              'impedance_push, tour')
 
@@ -272,7 +272,7 @@ def _params(args, scenario_name, robot, env):
         for c in names.CONTROLLERS:
             params[c].setdefault('reference_sync_period', 1.0 / float(gen['rate']))
         # Nothing in lockstep is timed by /clock (the states carry the time), and each node
-        # with use_sim_time takes every /clock message: 100 Hz of sim time instead of 1 kHz.
+        # with use_sim_time takes every /clock message (seven readers): 20 Hz of sim time.
         sim.setdefault('clock_divider', LOCKSTEP_CLOCK_DIVIDER)
     return params
 
