@@ -87,17 +87,33 @@ class _WaitCache:
             count.num_subscriptions, count.num_guard_conditions, count.num_timers,
             count.num_clients, count.num_services, count.num_events,
             executor._context.handle)
+        self._plan()
+
+    def _plan(self):
+        """What each wait does, bound once: the handles to enter, the adds, the kinds."""
+        ws = self.wait_set
+        add = {'subscriptions': ws.add_subscription, 'clients': ws.add_client,
+               'services': ws.add_service, 'timers': ws.add_timer,
+               'guards': ws.add_guard_condition}
+        handles = self.handles
+        self._enter = [h for kind in self.KINDS for h in handles[kind]]
+        self._adds = [(add[kind], h) for kind in ('subscriptions', 'clients', 'services',
+                                                  'timers', 'guards') for h in handles[kind]]
+        names = dict(zip(self.KINDS, ('timer', 'subscription', 'guard_condition', 'client',
+                                      'service')))
+        self._found = [(kind, names[kind], self.by_pointer[kind]) for kind in self.KINDS
+                       if handles[kind]]
+        self._one_node = len(self.nodes) <= 1
 
     def wait(self, timeout_nsec):
         """Wait; return the ready ``(kind, entity, node)`` in rclpy's order."""
         ws, entered = self.wait_set, []
         ready = []
-        handles = self.handles
+        context = self.executor._context
         try:
-            for kind in self.KINDS:
-                for handle in handles[kind]:
-                    handle.__enter__()
-                    entered.append(handle)
+            for handle in self._enter:
+                handle.__enter__()
+                entered.append(handle)
             waitables = []
             for waitable, node in self.waitables:
                 try:
@@ -106,36 +122,38 @@ class _WaitCache:
                     continue
                 entered.append(waitable)
                 waitables.append((waitable, node))
-            self.executor._context.handle.__enter__()
-            entered.append(self.executor._context.handle)
+            context.handle.__enter__()
+            entered.append(context.handle)
             ws.clear_entities()
-            for kind, add in (('subscriptions', ws.add_subscription), ('clients', ws.add_client),
-                              ('services', ws.add_service), ('timers', ws.add_timer),
-                              ('guards', ws.add_guard_condition)):
-                for handle in handles[kind]:
-                    add(handle)
+            for add, handle in self._adds:
+                add(handle)
             for waitable, _ in waitables:
                 waitable.add_to_wait_set(ws)
             ws.wait(timeout_nsec)
             ex = self.executor
             if ex._is_shutdown:
                 return []
-            if not ex._context.ok():
+            if not context.ok():
                 raise ExternalShutdownException()
             for waitable, node in waitables:
                 if waitable.is_ready(ws) and waitable.callback_group.can_execute(waitable):
                     ready.append(('waitable', waitable, node))
-            found = {kind: ws.get_ready_entities(kind) for kind in
-                     ('timer', 'subscription', 'guard_condition', 'client', 'service')}
+            found = [(kind, table, ws.get_ready_entities(name))
+                     for kind, name, table in self._found]
         finally:
             for handle in reversed(entered):
                 handle.__exit__(None, None, None)
         # per node, like rclpy: timers, subscriptions, guards, clients, services
+        if self._one_node:
+            for kind, table, pointers in found:
+                for pointer in pointers:
+                    item = table.get(pointer)
+                    if item is not None:
+                        ready.append((kind, item[0], item[1]))
+            return ready
         order = {}
-        for kind, name in zip(self.KINDS, ('timer', 'subscription', 'guard_condition',
-                                           'client', 'service')):
-            table = self.by_pointer[kind]
-            for pointer in found[name]:
+        for kind, table, pointers in found:
+            for pointer in pointers:
                 item = table.get(pointer)
                 if item is not None:
                     order.setdefault(id(item[1]), []).append((kind, item[0], item[1]))
