@@ -33,18 +33,76 @@ ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)
 
 
+def _cpu_seconds(pid):
+    """User + system CPU s of process ``pid`` (all its threads), None once it is gone."""
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+class CpuSampler:
+    """CPU s of the launcher and of each child it names in run.json, sampled every
+    ``period`` s of wall time (``time.time_ns``, the recorder's clock) while it runs."""
+
+    def __init__(self, proc, run_dir, period=0.2):
+        self.proc, self.run_dir, self.period = proc, run_dir, period
+        self.pids = {'launcher': proc.pid}
+        self.samples = []               # (wall ns, {name: cpu s})
+
+    def run(self):
+        import time
+        info = os.path.join(self.run_dir, 'run.json')
+        while self.proc.poll() is None:
+            if len(self.pids) == 1 and os.path.exists(info):
+                try:
+                    with open(info) as f:
+                        children = json.load(f).get('children', {})
+                    self.pids.update({k: v['pid'] for k, v in children.items()})
+                except (OSError, ValueError):
+                    pass                # being written: next time
+            now = time.time_ns()
+            cpu = {k: _cpu_seconds(p) for k, p in self.pids.items()}
+            self.samples.append((now, {k: v for k, v in cpu.items() if v is not None}))
+            time.sleep(self.period)
+
+    def per_period(self, w0, w1, periods):
+        """ms of CPU per period of each process between wall ns ``w0`` and ``w1``
+        (interpolated between samples), or {} without samples around the window."""
+        import numpy as np
+        if periods <= 0 or len(self.samples) < 2:
+            return {}
+        out = {}
+        for name in self.pids:
+            pts = [(t, c[name]) for t, c in self.samples if name in c]
+            if len(pts) < 2 or pts[0][0] > w0 or pts[-1][0] < w1:
+                continue
+            t, c = np.array(pts, dtype=float).T
+            out[name] = 1e3 * float(np.interp(w1, t, c) - np.interp(w0, t, c)) / periods
+        return out
+
+
 def launcher_rtf(scenario, one_process, duration=None, executor=None, launch=None,
                  extra=()):
-    """One lockstep launcher run; return (real-time factor, wall s, sim s)."""
+    """One lockstep launcher run; return (real-time factor, wall s, sim s, CPU), CPU being
+    ms of CPU per period of each process (``CpuSampler.per_period``) in the same window."""
+    import threading
     run_dir = tempfile.mkdtemp(prefix='rtf_')
     cmd = [sys.executable, launch or os.path.join(ROOT, 'scripts', 'launch.py'), '--scenario',
            scenario, '--lockstep', '--no-plots', '--quiet', '--run-dir', run_dir, *extra]
     cmd += ['--one-process'] if one_process else []
     cmd += ['--duration', str(duration)] if duration else []
     cmd += ['--executor', executor] if executor else []
-    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    sampler = CpuSampler(proc, run_dir)
+    thread = threading.Thread(target=sampler.run, daemon=True)
+    thread.start()
+    output = proc.communicate()[0]
+    thread.join()
     if proc.returncode != 0:
-        raise RuntimeError(f'launcher failed:\n{proc.stdout[-2000:]}')
+        raise RuntimeError(f'launcher failed:\n{output[-2000:]}')
     with open(os.path.join(run_dir, 'results.json')) as f:
         res = json.load(f)
     with warnings.catch_warnings():
@@ -61,9 +119,10 @@ def launcher_rtf(scenario, one_process, duration=None, executor=None, launch=Non
             # from 0.2 s into the scenario (start-up and the hand-over excluded) to its end
             if res['t_start'] + 0.2 <= t <= res['t_end'] + 1e-9:
                 stamps.append(t)
-                wall.append(message.log_time * 1e-9)
-    sim_s, wall_s = max(stamps) - min(stamps), max(wall) - min(wall)
-    return sim_s / wall_s, wall_s, sim_s
+                wall.append(message.log_time)
+    sim_s, wall_s = max(stamps) - min(stamps), (max(wall) - min(wall)) * 1e-9
+    cpu = sampler.per_period(min(wall), max(wall), len(stamps) - 1)
+    return sim_s / wall_s, wall_s, sim_s, cpu
 
 
 def loops(duration=5.0):
@@ -115,14 +174,16 @@ def run(quick, log, domain_id=None):
     runs = []
     for scenario in SCENARIOS:
         for mode in ('processes', 'one_process'):
-            tries = sorted(launcher_rtf(scenario, mode == 'one_process', duration)
-                           for _ in range(repeat))
-            rtf, wall, sim = tries[len(tries) // 2]
+            tries = sorted((launcher_rtf(scenario, mode == 'one_process', duration)
+                            for _ in range(repeat)), key=lambda t: t[0])
+            rtf, wall, sim, cpu = tries[len(tries) // 2]
             log(f'  [{scenario}, {mode}] real-time factor {rtf:.2f} ({sim:.2f} s of sim time '
                 f'in {wall:.1f} s of wall time; runs '
-                f'{", ".join(f"{t[0]:.2f}" for t in tries)})')
+                f'{", ".join(f"{t[0]:.2f}" for t in tries)}); CPU ms per period: '
+                + ', '.join(f'{k} {v:.3f}' for k, v in cpu.items()))
             runs.append({'scenario': scenario, 'mode': mode, 'rtf': rtf, 'wall_s': wall,
-                         'sim_s': sim, 'rtf_runs': [t[0] for t in tries]})
+                         'sim_s': sim, 'rtf_runs': [t[0] for t in tries],
+                         'cpu_ms_per_period': cpu})
     targets = [{'section': 'launcher', 'name': f'launcher lockstep joint_step, '
                 f'{r["mode"].replace("_", " ")}: real-time factor',
                 'target': f'>= {RTF_TARGET[r["mode"]]:g}', 'measured': r['rtf'], 'unit': '',
@@ -148,6 +209,21 @@ def markdown(section, title, machine_line=()):
         [[r['scenario'], r['mode'].replace('_', ' '), fmt(r['rtf']),
           ', '.join(fmt(x) for x in r.get('rtf_runs', [r['rtf']])), fmt(r['sim_s']),
           fmt(r['wall_s'])] for r in section['runs']]))
+    cpu_rows = [r for r in section['runs'] if r.get('cpu_ms_per_period')]
+    if cpu_rows:
+        lines += ['', 'CPU per period of the median run (ms of user + system CPU, all '
+                  'threads, from /proc, over the same window; the launcher holds the '
+                  'recorder, and in one process every node). Steadier than the real-time '
+                  'factor from run to run: compare passes by it.', '']
+        procs = ['launcher', 'sim', 'trajectory_generator', 'joint_pid_controller',
+                 'computed_torque_controller', 'task_space_controller',
+                 'hybrid_force_controller', 'impedance_controller']
+        lines.append(markdown_table(
+            ['scenario', 'mode'] + procs + ['all'],
+            [[r['scenario'], r['mode'].replace('_', ' ')]
+             + [fmt(r['cpu_ms_per_period'][p]) if p in r['cpu_ms_per_period'] else '-'
+                for p in procs] + [fmt(sum(r['cpu_ms_per_period'].values()))]
+             for r in cpu_rows]))
     return lines
 
 
@@ -171,10 +247,14 @@ def main(argv=None):
                                  extra=['--from-source'] if launch else ())
                     for _ in range(args.repeat)]
             fig[key] = {'rtf': [r[0] for r in runs], 'wall_s': [r[1] for r in runs],
-                        'rtf_median': statistics.median(r[0] for r in runs)}
+                        'rtf_median': statistics.median(r[0] for r in runs),
+                        'cpu_ms_per_period': [r[3] for r in runs]}
             print(f'{key}: {args.scenario} lockstep, real-time factor '
                   f'{fig[key]["rtf_median"]:.2f} (runs: {", ".join(f"{r[0]:.2f}" for r in runs)})',
                   flush=True)
+            for r in runs:
+                print('  CPU ms per period: '
+                      + ', '.join(f'{k} {v:.3f}' for k, v in r[3].items()), flush=True)
     if not args.no_loops:
         lp = loops()
         fig['loops'] = lp
