@@ -108,14 +108,12 @@ def launcher_rtf(scenario, one_process, duration=None, executor=None, launch=Non
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', DeprecationWarning)
         from mcap.reader import make_reader
+    from robot_control_py.conversions import cdr_stamp
     stamps, wall = [], []
     with open(os.path.join(run_dir, 'recording.mcap'), 'rb') as f:
         reader = make_reader(f)
         for _, channel, message in reader.iter_messages(topics=['/joint_states']):
-            data = message.data             # CDR: 4-byte header, then int32 sec, uint32 ns
-            sec = int.from_bytes(data[4:8], 'little', signed=True)
-            ns = int.from_bytes(data[8:12], 'little')
-            t = sec + ns * 1e-9
+            t = cdr_stamp(message.data)
             # from 0.2 s into the scenario (start-up and the hand-over excluded) to its end
             if res['t_start'] + 0.2 <= t <= res['t_end'] + 1e-9:
                 stamps.append(t)

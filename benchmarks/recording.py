@@ -59,12 +59,12 @@ def _stamps(path, topics):
     """topic -> sorted stamps (s) of the recorded messages, read from the CDR bytes."""
     import numpy as np
     from mcap.reader import make_reader
-    from robot_control_py.recording import raw_stamp
+    from robot_control_py.conversions import cdr_stamp
     out = {t: [] for t in topics}
     with open(path, 'rb') as f:
         for _, channel, message in make_reader(f).iter_messages(topics=list(topics)):
             if channel.topic != '/sim/status':          # its header is wall clock
-                out[channel.topic].append(raw_stamp(message.data))
+                out[channel.topic].append(cdr_stamp(message.data))
     return {t: np.unique(v) for t, v in out.items()}
 
 

@@ -25,7 +25,6 @@ processes (rate from the steps and wall stamps of /sim/status).
 
 import math
 import os
-import struct
 import sys
 import threading
 import time
@@ -34,7 +33,7 @@ import numpy as np
 
 from common import CpuMeter, finish_py_spy, installed_executable, start_py_spy, stats
 from robot_control_py import names, registry
-from robot_control_py.conversions import set_stamp, stamp_nanoseconds
+from robot_control_py.conversions import cdr_stamp_ns, set_stamp, stamp_nanoseconds
 from robot_control_py.launcher.supervisor import Children
 from robot_control_py.ros_env import apply_localhost_only
 
@@ -44,24 +43,6 @@ REALTIME_TARGET_HZ = 990.0
 LATENCY_TARGET_MS = 2.0
 LOCKSTEP_ONE_TARGET = 3000.0
 LOCKSTEP_CROSS_TARGET = 1500.0
-
-
-_LE = struct.Struct('<iI')
-_BE = struct.Struct('>iI')
-
-
-def _cdr_stamp_ns(data):
-    """header.stamp of a serialised message that starts with a std_msgs/Header, ns.
-
-    CDR: a 4-byte encapsulation header (0x00 0x01 = little endian), then
-    ``int32 sec, uint32 nanosec``. Reading it from the raw bytes spares the monitor the
-    deserialisation of every message (it runs at 2 kHz beside the loop it measures).
-    """
-    if data[1] == 1:
-        sec, nsec = _LE.unpack_from(data, 4)
-    else:
-        sec, nsec = _BE.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
 
 
 class Monitor:
@@ -93,11 +74,11 @@ class Monitor:
         self.executor.add_node(self.node)
 
     def _on_state(self, data, info):
-        self.states.append((_cdr_stamp_ns(data), info['source_timestamp'],
+        self.states.append((cdr_stamp_ns(data), info['source_timestamp'],
                             info['received_timestamp']))
 
     def _on_command(self, data, info):
-        self.commands.append((_cdr_stamp_ns(data), info['source_timestamp'],
+        self.commands.append((cdr_stamp_ns(data), info['source_timestamp'],
                               info['received_timestamp']))
 
     def _on_status(self, msg):

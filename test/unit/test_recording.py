@@ -9,6 +9,7 @@ import pytest
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
 from robot_control_py import names, recording as rec
+from robot_control_py.conversions import cdr_stamp
 
 with warnings.catch_warnings():     # mcap-ros2-support 0.6 warns about itself on import
     warnings.simplefilter('ignore', DeprecationWarning)
@@ -179,7 +180,7 @@ def test_raw_messages_are_kept_as_bytes_and_decoded_after_the_run():
     log = rec.RunLog()
     for k in range(1, 4):
         data = serialize_message(js(k))
-        assert rec.raw_stamp(data) == pytest.approx(1.0 + 0.001 * k)
+        assert cdr_stamp(data) == pytest.approx(1.0 + 0.001 * k)
         log.add_raw(names.JOINT_STATES, data, JointState)
     assert log.sim_time == pytest.approx(1.003) and log.samples == 3
     w = WrenchStamped()

@@ -79,6 +79,21 @@ def test_joint_state_reader_reads_what_joint_state_reads_and_refuses_the_same():
             reader(garbage)
 
 
+def test_cdr_stamp_reads_the_stamp_in_the_byte_order_the_header_names():
+    """conversions.cdr_stamp(_ns): the stamp after the encapsulation header, little or big
+    endian; fewer than 12 bytes are refused."""
+    import struct
+    little = b'\x00\x01\x00\x00' + struct.pack('<iI', 3, 5) + b'rest'
+    big = b'\x00\x00\x00\x00' + struct.pack('>iI', 3, 5)
+    for data in (little, big):
+        assert cv.cdr_stamp_ns(data) == 3_000_000_005
+        assert cv.cdr_stamp(data) == 3 + 1e-9 * 5
+    assert sz.JointStateReader.stamp_ns(little) == 3_000_000_005
+    for short in (b'', big[:11]):
+        with pytest.raises(ValueError, match='no header stamp'):
+            cv.cdr_stamp(short)
+
+
 def _fields(msg):
     return (msg.controller, msg.mode, tuple(msg.name), list(msg.data), msg.token,
             msg.max_age, cv.stamp_nanoseconds(msg.header.stamp))

@@ -24,6 +24,7 @@ environment (``laws.base``).
 
 from array import array
 from dataclasses import dataclass
+import struct
 
 import numpy as np
 import pinocchio as pin
@@ -45,6 +46,27 @@ def stamp_seconds(stamp):
 def stamp_nanoseconds(stamp):
     """builtin_interfaces/Time -> int nanoseconds."""
     return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def _cdr_time(data):
+    if len(data) < 12:
+        raise ValueError(f'{len(data)} bytes hold no header stamp')
+    return struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+
+
+def cdr_stamp(data):
+    """float seconds of the builtin_interfaces/Time that starts a CDR message (the first
+    field of std_msgs/Header and of rosgraph_msgs/Clock): after the 4-byte encapsulation
+    header, int32 ``sec`` and uint32 ``nanosec`` in the byte order the header names. No
+    deserialisation; ValueError for fewer than 12 bytes."""
+    sec, nsec = _cdr_time(data)
+    return sec + 1e-9 * nsec
+
+
+def cdr_stamp_ns(data):
+    """int nanoseconds of the stamp ``cdr_stamp`` reads."""
+    sec, nsec = _cdr_time(data)
+    return sec * NS_PER_S + nsec
 
 
 def set_stamp(stamp, ns):

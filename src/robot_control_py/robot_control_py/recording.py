@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 import importlib
 import os
 import re
-import struct
 import sys
 import threading
 import time
@@ -34,8 +33,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import names
-from .conversions import (quaternion_vector, spatial_vector, stamp_seconds, wrench_vector,
-                          xyz)
+from .conversions import (cdr_stamp, quaternion_vector, spatial_vector, stamp_seconds,
+                          wrench_vector, xyz)
 
 _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16',
                'uint16', 'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
@@ -374,32 +373,12 @@ LIVE_DECODE_PERIOD = 0.2
 
 def starts_with_stamp(cls):
     """Whether messages of ``cls`` start with a stamp (a Header or a Time field), which
-    :func:`raw_stamp` reads."""
+    :func:`conversions.cdr_stamp` reads."""
     try:
         first = next(iter(cls.get_fields_and_field_types().values()), '')
     except AttributeError:
         return False
     return first in ('std_msgs/Header', 'builtin_interfaces/Time')
-
-
-def raw_stamp(data):
-    """Sim time (s) of the ``builtin_interfaces/Time`` that starts a CDR message.
-
-    The first field of ``std_msgs/Header`` and of ``rosgraph_msgs/Clock`` is that stamp:
-    after the 4-byte encapsulation header, int32 ``sec`` and uint32 ``nanosec`` in the
-    byte order the header names. Reading it costs no deserialisation.
-
-    Parameters
-    ----------
-    data : bytes
-        CDR-serialized message.
-
-    Returns
-    -------
-    float
-    """
-    sec, nsec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
-    return sec + 1e-9 * nsec
 
 
 class RunLog:
@@ -642,13 +621,13 @@ class RunLog:
             self.handler(topic)(deserialize_message(data, cls))
             return
         if topic == names.CLOCK:
-            self.set_sim_time(raw_stamp(data))
+            self.set_sim_time(cdr_stamp(data))
             return
         if not self.keeps(topic):
             return
         if topic == names.JOINT_STATES:
             self._raw_states += 1
-            self.set_sim_time(raw_stamp(data))
+            self.set_sim_time(cdr_stamp(data))
         elif topic.endswith('/controller_state'):
             now = time.monotonic()
             if now >= self._live_next.get(topic, 0.0):
@@ -896,7 +875,7 @@ class Recorder:
                 self.last_message = time.monotonic()
                 track.add(info.get('publication_sequence_number'))
                 if stamped:
-                    t = raw_stamp(data)
+                    t = cdr_stamp(data)
                     if t > stamps.get(topic, -1.0):
                         stamps[topic] = t
                 if self.recording is not None:

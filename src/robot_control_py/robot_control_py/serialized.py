@@ -18,9 +18,9 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from robot_control_py.conversions import (fill_controller_state, float_array, joint_state,
-                                          joint_trajectory, NS_PER_S, stamp_nanoseconds,
-                                          task_reference_msg)
+from robot_control_py.conversions import (cdr_stamp, cdr_stamp_ns, fill_controller_state,
+                                          float_array, joint_state, joint_trajectory,
+                                          NS_PER_S, stamp_nanoseconds, task_reference_msg)
 from robot_control_py.laws.base import RobotState
 from robot_control_py.spatial import matrix_quaternion
 from robot_interfaces_msgs.msg import JointCommand
@@ -147,14 +147,56 @@ class MessageWriter:
         return bytes(buf)
 
 
-class JointStateReader:
+class _LayoutReader:
+    """Bytes of one message type (``MSG``), read from the buffer while they have the layout
+    learnt from the last message read through the message: the same length and the same
+    bytes outside the stamp and the ``FIELDS`` (learnt only when those bytes are exactly
+    what ``MessageWriter`` would write)."""
+
+    MSG = None
+    FIELDS = ()
+    stamp = staticmethod(cdr_stamp)         # header stamp of the bytes, s
+    stamp_ns = staticmethod(cdr_stamp_ns)   # the same, int ns
+
+    def __init__(self):
+        self._size = -1
+        self._fixed = ()                # (offset, bytes) that must match
+
+    def _known_layout(self, data):
+        return len(data) == self._size and all(data.startswith(b, i) for i, b in self._fixed)
+
+    def _message(self, data):
+        try:
+            return deserialize_message(bytes(data), self.MSG)
+        except Exception:                           # noqa: B902 - rclpy raises several
+            raise ValueError(f'{len(data)} bytes that are not a {self.MSG.__name__}') from None
+
+    def _learn_layout(self, data, msg):
+        """Learn the layout of ``data`` (the bytes of ``msg``); return the
+        ``(offset, struct format, count)`` of each of ``FIELDS``, or None (other padding
+        or encoding: the next ones are read through the message too)."""
+        writer = MessageWriter(msg, self.FIELDS)
+        template = writer.template
+        if template[12:] != bytes(data[12:]):
+            return None
+        slots = tuple(writer.slots[f] for f in self.FIELDS)
+        cuts = [12]
+        for off, fmt, k in slots:
+            cuts += [off, off + struct.calcsize(fmt) * k]
+        cuts.append(len(template))
+        self._fixed = tuple((a, template[a:b]) for a, b in zip(cuts[::2], cuts[1::2])
+                            if b > a)
+        self._size = len(template)
+        return slots
+
+
+class JointStateReader(_LayoutReader):
     """``/joint_states`` as CDR bytes -> ``RobotState``, as ``conversions.joint_state`` reads it.
 
     A state whose bytes have the layout of the last one read through the message (the same
     length, frame, names and sizes: what one sim publishes) is read from the buffer: its
     positions, velocities and efforts in place, the same checks (finite). Anything else is
-    deserialised and goes through ``conversions.joint_state``; the layout is learnt from
-    it when its bytes are exactly those ``MessageWriter`` would write.
+    deserialised and goes through ``conversions.joint_state``.
 
     Parameters
     ----------
@@ -163,38 +205,20 @@ class JointStateReader:
         As ``conversions.joint_state``.
     """
 
-    _FIELDS = ('position', 'velocity', 'effort')
+    MSG = JointState
+    FIELDS = ('position', 'velocity', 'effort')
 
     def __init__(self, index, strict=True):
+        super().__init__()
         self.index, self.strict = index, strict
-        self._size = -1
-        self._fixed = ()                # (offset, bytes) that must match
         self._arrays = ()               # (offset, count) of position, velocity, effort
         self._idx = None
         self._tau = False
 
-    @staticmethod
-    def _stamp(data):
-        if len(data) < 12:
-            raise ValueError(f'{len(data)} bytes are not a JointState')
-        return struct.unpack_from('<iI', data, 4)
-
-    @classmethod
-    def stamp_ns(cls, data):
-        """Header stamp (int ns) of JointState bytes; ValueError if too short."""
-        sec, nsec = cls._stamp(data)
-        return sec * NS_PER_S + nsec
-
-    @classmethod
-    def stamp(cls, data):
-        """Header stamp of JointState bytes, s (as ``conversions.stamp_seconds``)."""
-        sec, nsec = cls._stamp(data)
-        return sec + 1e-9 * nsec
-
     def __call__(self, data):
         """Bytes -> ``RobotState`` in model order; ValueError as ``joint_state`` (or for
         bytes that are not a JointState)."""
-        if len(data) == self._size and all(data.startswith(b, i) for i, b in self._fixed):
+        if self._known_layout(data):
             (p, n), (v, _), (e, _) = self._arrays
             q = np.frombuffer(data, '<f8', n, p)
             dq = np.frombuffer(data, '<f8', n, v)
@@ -207,39 +231,16 @@ class JointStateReader:
             if not (np.isfinite(q).all() and np.isfinite(dq).all()):
                 raise ValueError('non-finite position or velocity')
             return RobotState(self.stamp(data), q, dq, tau)
-        try:
-            msg = deserialize_message(bytes(data), JointState)
-        except Exception:                           # noqa: B902 - rclpy raises several
-            raise ValueError(f'{len(data)} bytes that are not a JointState') from None
+        msg = self._message(data)
         state = joint_state(msg, self.index, strict=self.strict)
-        self._learn(data, msg)
-        return state
-
-    def _learn(self, data, msg):
         n = len(msg.name)
-        if not n or len(msg.position) != n or len(msg.velocity) != n:
-            return
-        writer = MessageWriter(msg, self._FIELDS)
-        template = writer.template
-        if template[12:] != bytes(data[12:]):
-            return                  # other padding or encoding: keep reading messages
-        slots = [writer.slots[f] for f in self._FIELDS]
-        self._fixed = _fixed_fragments(template, slots)
-        self._arrays = tuple((off, k) for off, _, k in slots)
-        self._idx = self.index.gather(msg.name)
-        self._tau = len(msg.effort) == n
-        self._size = len(template)
-
-
-def _fixed_fragments(template, slots):
-    """``(offset, bytes)`` of a template outside its stamp and the ``slots``
-    (``(offset, struct format, count)``, in buffer order): what must match for the bytes of
-    another message to have the same layout."""
-    cuts = [12]
-    for off, fmt, k in slots:
-        cuts += [off, off + struct.calcsize(fmt) * k]
-    cuts.append(len(template))
-    return tuple((a, template[a:b]) for a, b in zip(cuts[::2], cuts[1::2]) if b > a)
+        if n and len(msg.position) == n and len(msg.velocity) == n:
+            slots = self._learn_layout(data, msg)
+            if slots is not None:
+                self._arrays = tuple((off, k) for off, _, k in slots)
+                self._idx = self.index.gather(msg.name)
+                self._tau = len(msg.effort) == n
+        return state
 
 
 class CommandFields:
@@ -266,51 +267,38 @@ class CommandFields:
         self.token, self.max_age, self.stamp_ns = token, max_age, stamp_ns
 
 
-class JointCommandReader:
+class JointCommandReader(_LayoutReader):
     """robot_interfaces_msgs/JointCommand as CDR bytes -> :class:`CommandFields`.
 
     Bytes with the layout of the last command read through the message (the same length,
     controller, mode and names; what one controller publishes) are read from the buffer:
-    stamp, data, token and max_age. Anything else is deserialised; the layout is learnt
-    from it when its bytes are exactly those ``MessageWriter`` would write. The values are
-    not checked here (the sim checks them, whichever path they came by).
+    stamp, data, token and max_age. Anything else is deserialised. The values are not
+    checked here (the sim checks them, whichever path they came by).
     """
 
-    _FIELDS = ('data', 'token', 'max_age')
+    MSG = JointCommand
+    FIELDS = ('data', 'token', 'max_age')
 
     def __init__(self):
-        self._size = -1
-        self._fixed = ()
+        super().__init__()
         self._known = None              # (controller, mode, name) of the layout
         self._slots = ()
 
     def __call__(self, data):
         """Bytes -> :class:`CommandFields`; ValueError for bytes that are not a
         JointCommand."""
-        if len(data) == self._size and all(data.startswith(b, i) for i, b in self._fixed):
+        if self._known_layout(data):
             (d, _, n), (t, tf, _), (a, af, _) = self._slots
-            sec, nsec = struct.unpack_from('<iI', data, 4)
             return CommandFields(*self._known, np.frombuffer(data, '<f8', n, d).copy(),
                                  struct.unpack_from(tf, data, t)[0],
-                                 struct.unpack_from(af, data, a)[0], sec * NS_PER_S + nsec)
-        try:
-            msg = deserialize_message(bytes(data), JointCommand)
-        except Exception:                           # noqa: B902 - rclpy raises several
-            raise ValueError(f'{len(data)} bytes that are not a JointCommand') from None
-        self._learn(data, msg)
+                                 struct.unpack_from(af, data, a)[0], self.stamp_ns(data))
+        msg = self._message(data)
+        slots = self._learn_layout(data, msg)
+        if slots is not None:
+            self._slots, self._known = slots, (msg.controller, msg.mode, tuple(msg.name))
         return CommandFields(msg.controller, msg.mode, list(msg.name),
                              np.asarray(msg.data, dtype=float), msg.token, msg.max_age,
                              stamp_nanoseconds(msg.header.stamp))
-
-    def _learn(self, data, msg):
-        writer = MessageWriter(msg, self._FIELDS)
-        template = writer.template
-        if template[12:] != bytes(data[12:]):
-            return                  # other padding or encoding: keep reading messages
-        self._slots = tuple(writer.slots[f] for f in self._FIELDS)
-        self._fixed = _fixed_fragments(template, self._slots)
-        self._known = (msg.controller, msg.mode, tuple(msg.name))
-        self._size = len(template)
 
 
 class JointStateBytes:
