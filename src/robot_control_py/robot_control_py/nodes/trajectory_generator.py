@@ -229,9 +229,7 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
             self._check_clock(ns)
         self.follow.on_state(state)
         if self._sync:
-            stamp = Time()
-            set_stamp(stamp, ns)
-            self._on_state_stamp(stamp)
+            self._on_state_stamp(ns)
 
     def _check_clock(self, state_ns):
         """Warn once when the sim's stamps are not this node's time (use_sim_time false)."""
@@ -255,17 +253,18 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
         if self._sync and self._state_time is not None and \
                 self._state_ns >= self._reset_ns:
             # The reset state came first (and got the old goal's set-point): correct it now.
-            self._on_state_stamp(self._state_time[1], restart=True)
+            self._on_state_stamp(self._state_ns, restart=True)
 
-    def _on_state_stamp(self, stamp, restart=False):
-        """sync_to_states: publish the set-points a state calls for (``SyncSchedule``);
-        ``restart``: again for the latest state (its goal changed)."""
-        ns = stamp_nanoseconds(stamp)
+    def _on_state_stamp(self, ns, restart=False):
+        """sync_to_states: publish the set-points the state stamped ``ns`` (int) calls for
+        (``SyncSchedule``); ``restart``: again for the latest state (its goal changed)."""
         if (not restart and self._state_time is not None
                 and ns == stamp_nanoseconds(self._state_time[1])):
             self.stream.repeat()        # the sim said the state again: a late subscriber
             return
         t = (ns - self._origin_ns) * 1e-9
+        stamp = Time()
+        set_stamp(stamp, ns)
         self._state_time = (t, stamp)
         # A sim reset's state (or a stamp that goes back) is due with its own set-point:
         # _ready drops the goal.
