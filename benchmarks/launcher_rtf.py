@@ -33,16 +33,6 @@ ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)
 
 
-def _cpu_seconds(pid):
-    """User + system CPU s of process ``pid`` (all its threads), None once it is gone."""
-    try:
-        with open(f'/proc/{pid}/stat') as f:
-            fields = f.read().rsplit(')', 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
 class CpuSampler:
     """CPU s of the launcher and of each child it names in run.json, sampled every
     ``period`` s of wall time (``time.time_ns``, the recorder's clock) while it runs."""
@@ -54,6 +44,7 @@ class CpuSampler:
 
     def run(self):
         import time
+        from common import cpu_seconds
         info = os.path.join(self.run_dir, 'run.json')
         while self.proc.poll() is None:
             if len(self.pids) == 1 and os.path.exists(info):
@@ -64,7 +55,7 @@ class CpuSampler:
                 except (OSError, ValueError):
                     pass                # being written: next time
             now = time.time_ns()
-            cpu = {k: _cpu_seconds(p) for k, p in self.pids.items()}
+            cpu = {k: cpu_seconds(p) for k, p in self.pids.items()}
             self.samples.append((now, {k: v for k, v in cpu.items() if v is not None}))
             time.sleep(self.period)
 
@@ -213,9 +204,8 @@ def markdown(section, title, machine_line=()):
                   'threads, from /proc, over the same window; the launcher holds the '
                   'recorder, and in one process every node). Steadier than the real-time '
                   'factor from run to run: compare passes by it.', '']
-        procs = ['launcher', 'sim', 'trajectory_generator', 'joint_pid_controller',
-                 'computed_torque_controller', 'task_space_controller',
-                 'hybrid_force_controller', 'impedance_controller']
+        from robot_control_py import names
+        procs = ['launcher', names.SIM_NODE, names.TRAJECTORY, *names.CONTROLLERS]
         lines.append(markdown_table(
             ['scenario', 'mode'] + procs + ['all'],
             [[r['scenario'], r['mode'].replace('_', ' ')]
