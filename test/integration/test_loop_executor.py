@@ -237,14 +237,10 @@ def test_a_hot_stream_starves_nothing(ros_context):
     """Messages on two subscriptions without a pause (a publisher thread): a 10 ms timer,
     a service and a third subscription of the same node still run, every streamed message
     is taken in order by both, and most waits are the hot one (the full wait set runs at
-    least every ``FULL_WAIT_PERIOD`` s and before a timer is due). With a second node on
-    the executor there are no hot waits."""
+    least every ``FULL_WAIT_PERIOD`` s and before a timer is due)."""
     executor = LoopExecutor(context=ros_context)
     node = rclpy.create_node('lx_hot', context=ros_context)
-    other = rclpy.create_node('lx_hot_pub', context=ros_context)
-    client_ex = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
-    client_ex.add_node(other)
     stop = threading.Event()
     try:
         got = {'hot': [], 'hot2': [], 'plain': [], 'timer': 0}
@@ -255,9 +251,12 @@ def test_a_hot_stream_starves_nothing(ros_context):
         node.create_timer(0.01, lambda: got.__setitem__('timer', got['timer'] + 1))
         node.create_service(SetBool, 'lx_hot_srv', lambda req, res: setattr(
             res, 'success', req.data) or res)
+        other = rclpy.create_node('lx_hot_pub', context=ros_context)
         client = other.create_client(SetBool, 'lx_hot_srv')
         pub = other.create_publisher(Int32, 'lx_hot', QoSProfile(depth=1000))
         plain = other.create_publisher(Int32, 'lx_plain', 10)
+        client_ex = SingleThreadedExecutor(context=ros_context)
+        client_ex.add_node(other)
         assert spin_until(executor, lambda: pub.get_subscription_count() == 2
                           and plain.get_subscription_count() == 1)
         assert client.wait_for_service(timeout_sec=10.0)
@@ -302,21 +301,11 @@ def test_a_hot_stream_starves_nothing(ros_context):
         assert ticks >= 0.5 * elapsed / 0.01, (ticks, elapsed)
         assert len(got['hot']) > 200 and got['hot'] == sorted(got['hot'])
         assert calls['wait_hot'] > 2 * calls['wait'] > 0, calls
-        # two nodes on the executor: full waits only (a call between them lands at once)
-        assert executor._cache.hot
-        client_ex.remove_node(other)
-        executor.add_node(other)
-        pub.publish(Int32(data=-1))
-        spin_until(executor, lambda: False, timeout=0.2)
-        assert got['hot'][-1] == -1 and executor._cache.hot == []
     finally:
         stop.set()
-        for ex_, n in ((executor, node), (executor, other), (client_ex, other)):
-            ex_.remove_node(n)
+        executor.remove_node(node)
         node.destroy_node()
-        other.destroy_node()
         executor.shutdown()
-        client_ex.shutdown()
 
 
 def _lockstep_run(executor):

@@ -20,10 +20,7 @@ backlog), and stops being hot after ``HOT_IDLE`` s without a message. Between fu
 the hot subscriptions and the guard conditions are waited on alone; the whole wait set
 (services, clients, timers, waitables, quiet subscriptions) is waited on at least every
 ``FULL_WAIT_PERIOD`` s of wall time and before a timer is due. A service request or an
-action goal may wait that much longer; a timer does not. Only an executor with one node
-(a node executable) waits so: with several (a test rig, ``--one-process --executor
-single``) a service call between its nodes must land at the next wait, as on rclpy's
-executor, or a lockstep run would depend on the wall clock.
+action goal may wait that much longer; a timer does not.
 """
 
 import collections
@@ -137,10 +134,9 @@ class _WaitCache:
 
     def set_hot(self, ids):
         """Wait on the subscriptions whose ``id`` is in ``ids`` (not coroutines) and the
-        guard conditions alone in ``wait_hot``; ``hot`` lists them (none with several
-        nodes: see the module docstring)."""
+        guard conditions alone in ``wait_hot``; ``hot`` lists them."""
         self.hot = [(e, n) for e, n in self.entities['subscriptions']
-                    if id(e) in ids and id(e) not in self.coroutine] if self._one_node else []
+                    if id(e) in ids and id(e) not in self.coroutine]
         self._hot_ws = None
         if self.hot:
             subs = [e.handle for e, _ in self.hot]
@@ -174,8 +170,8 @@ class _WaitCache:
         Returns
         -------
         ready : list or None
-            The ready ``(kind, entity, node)`` (subscriptions, then guard conditions, as in
-            the full wait); None when the executor's own guard condition woke it (``wake``,
+            The ready ``(kind, entity, node)`` in node order (the full wait's order for
+            these); None when the executor's own guard condition woke it (``wake``,
             shutdown): the caller must not wait again before it refreshes.
         """
         ws, entered, ready = self._hot_ws, [], []
@@ -205,6 +201,9 @@ class _WaitCache:
         finally:
             for handle in reversed(entered):
                 handle.__exit__(None, None, None)
+        if not self._one_node and len(ready) > 1:
+            rank = {id(n): i for i, n in enumerate(self.nodes)}
+            ready.sort(key=lambda r: rank.get(id(r[2]), 0))     # stable: kinds in order
         return None if woken and not ready else ready
 
     def wait(self, timeout_nsec):
