@@ -4,10 +4,8 @@ Every behaviour test runs on both executors: what it asserts is rclpy's semantic
 LoopExecutor must keep them (subscriptions with and without message info, raw ones, timers,
 services and clients, guard conditions, coroutine callbacks, tasks, entities created and
 destroyed in callbacks, an exception in a callback, shutdown). Then what it does
-differently: one wait set for many messages; subscriptions with traffic waited on alone
-between full waits, which starves no timer, service or other subscription. Last, the
-closed loop: a lockstep sim, controller and generator (action goal included) give
-bit-identical states on both.
+differently: one wait set for many messages. Last, the closed loop: a lockstep sim,
+controller and generator (action goal included) give bit-identical states on both.
 """
 
 import threading
@@ -23,7 +21,6 @@ from std_msgs.msg import Int32
 from std_srvs.srv import SetBool
 
 from robot_control_py import names
-from robot_control_py import executor as loop_executor
 from robot_control_py.executor import LoopExecutor
 from robot_control_py.testing import SimRig
 
@@ -228,81 +225,6 @@ def test_one_wait_set_for_many_messages(ros_context):
         executor.spin_once(timeout_sec=0.05)
         assert executor._cache is not cache
     finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-
-
-def test_a_hot_stream_starves_nothing(ros_context):
-    """Messages on two subscriptions without a pause (a publisher thread): a 10 ms timer,
-    a service and a third subscription of the same node still run, every streamed message
-    is taken in order by both, and most waits are the hot one (the full wait set runs at
-    least every ``FULL_WAIT_PERIOD`` s and before a timer is due)."""
-    executor = LoopExecutor(context=ros_context)
-    node = rclpy.create_node('lx_hot', context=ros_context)
-    executor.add_node(node)
-    stop = threading.Event()
-    try:
-        got = {'hot': [], 'hot2': [], 'plain': [], 'timer': 0}
-        for key in ('hot', 'hot2'):
-            node.create_subscription(Int32, 'lx_hot', lambda m, k=key: got[k].append(m.data),
-                                     QoSProfile(depth=1000))
-        node.create_subscription(Int32, 'lx_plain', lambda m: got['plain'].append(m.data), 10)
-        node.create_timer(0.01, lambda: got.__setitem__('timer', got['timer'] + 1))
-        node.create_service(SetBool, 'lx_hot_srv', lambda req, res: setattr(
-            res, 'success', req.data) or res)
-        other = rclpy.create_node('lx_hot_pub', context=ros_context)
-        client = other.create_client(SetBool, 'lx_hot_srv')
-        pub = other.create_publisher(Int32, 'lx_hot', QoSProfile(depth=1000))
-        plain = other.create_publisher(Int32, 'lx_plain', 10)
-        client_ex = SingleThreadedExecutor(context=ros_context)
-        client_ex.add_node(other)
-        assert spin_until(executor, lambda: pub.get_subscription_count() == 2
-                          and plain.get_subscription_count() == 1)
-        assert client.wait_for_service(timeout_sec=10.0)
-
-        def stream():
-            i = 0
-            while not stop.is_set():
-                pub.publish(Int32(data=i))
-                i += 1
-                time.sleep(0.0002)
-        thread = threading.Thread(target=stream, daemon=True)
-        thread.start()
-        calls = {'wait': 0, 'wait_hot': 0}
-        cache_wait, hot_wait = loop_executor._WaitCache.wait, loop_executor._WaitCache.wait_hot
-
-        def counted(name, f):
-            def g(self, *a):
-                calls[name] += 1
-                return f(self, *a)
-            return g
-        loop_executor._WaitCache.wait = counted('wait', cache_wait)
-        loop_executor._WaitCache.wait_hot = counted('wait_hot', hot_wait)
-        try:
-            t0, ticks0 = time.monotonic(), got['timer']
-            spin_until(executor, lambda: False, timeout=1.0)
-            elapsed, ticks = time.monotonic() - t0, got['timer'] - ticks0
-            plain.publish(Int32(data=7))
-            future = client.call_async(SetBool.Request(data=True))
-            deadline = time.monotonic() + 5.0
-            while not (future.done() and got['plain']) and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.01)
-                client_ex.spin_once(timeout_sec=0.0)
-        finally:
-            loop_executor._WaitCache.wait, loop_executor._WaitCache.wait_hot = \
-                cache_wait, hot_wait
-        stop.set()
-        thread.join(timeout=5.0)
-        spin_until(executor, lambda: False, timeout=0.2)
-        assert future.done() and future.result().success
-        assert got['plain'] == [7]
-        assert got['hot2'] == got['hot'] == list(range(len(got['hot'])))
-        assert ticks >= 0.5 * elapsed / 0.01, (ticks, elapsed)
-        assert len(got['hot']) > 200 and got['hot'] == sorted(got['hot'])
-        assert calls['wait_hot'] > 2 * calls['wait'] > 0, calls
-    finally:
-        stop.set()
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()

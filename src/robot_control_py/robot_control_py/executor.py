@@ -11,21 +11,10 @@ added or removed (rclpy calls ``wake()`` then), and calls plain callbacks direct
 falls back to the SingleThreadedExecutor's own spin (same results, its cost) while a task
 is pending (``create_task``, a coroutine callback, an action goal) and for waitables'
 handlers, so coroutines and futures keep rclpy's semantics.
-
-A wait costs about 1.3 us of CPU per entity in the wait set (20-30 us for one node, 125
-us for the launcher's nodes in one process) however few are ready, and the subscriptions
-are what is ready nearly every time. So a subscription becomes *hot* when waits find it
-ready ``HOT_AFTER`` times within ``HOT_WINDOW`` s (a stream of 60 Hz or more, or a
-backlog), and stops being hot after ``HOT_IDLE`` s without a message. Between full waits
-the hot subscriptions and the guard conditions are waited on alone; the whole wait set
-(services, clients, timers, waitables, quiet subscriptions) is waited on at least every
-``FULL_WAIT_PERIOD`` s of wall time and before a timer is due. A service request or an
-action goal may wait that much longer; a timer does not.
 """
 
 import collections
 import inspect
-import time
 
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, \
@@ -34,19 +23,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
-
-#: With hot subscriptions, the whole wait set is waited on at least this often, s of wall
-#: time (how much later the other entities may run).
-FULL_WAIT_PERIOD = 0.005
-_FULL_WAIT_NS = int(FULL_WAIT_PERIOD * 1e9)
-#: A subscription found ready this many times within HOT_WINDOW s (wall time) becomes hot.
-HOT_AFTER = 3
-HOT_WINDOW = 0.05
-_HOT_WINDOW_NS = int(HOT_WINDOW * 1e9)
-#: A hot subscription with no message for this long (s of wall time) is waited on with the
-#: rest again.
-HOT_IDLE = 1.0
-_HOT_IDLE_NS = int(HOT_IDLE * 1e9)
 
 
 def _is_coroutine(callback):
@@ -73,11 +49,8 @@ class _WaitCache:
     """
 
     KINDS = ('timers', 'subscriptions', 'guards', 'clients', 'services')
-    #: Kind -> the name ``WaitSet.get_ready_entities`` takes.
-    READY_NAMES = dict(zip(KINDS, ('timer', 'subscription', 'guard_condition', 'client',
-                                   'service')))
 
-    def __init__(self, executor, nodes, key, hot_ids):
+    def __init__(self, executor, nodes, key):
         self.key = key
         self.executor = executor
         count = NumberOfEntities()
@@ -114,9 +87,7 @@ class _WaitCache:
             count.num_subscriptions, count.num_guard_conditions, count.num_timers,
             count.num_clients, count.num_services, count.num_events,
             executor._context.handle)
-        self.timers = [e for e, _ in self.entities['timers']]
         self._plan()
-        self.set_hot(hot_ids)
 
     def _plan(self):
         """What each wait does, bound once: the handles to enter, the adds, the kinds."""
@@ -128,83 +99,11 @@ class _WaitCache:
         self._enter = [h for kind in self.KINDS for h in handles[kind]]
         self._adds = [(add[kind], h) for kind in ('subscriptions', 'clients', 'services',
                                                   'timers', 'guards') for h in handles[kind]]
-        self._found = [(kind, self.READY_NAMES[kind], self.by_pointer[kind])
-                       for kind in self.KINDS if handles[kind]]
+        names = dict(zip(self.KINDS, ('timer', 'subscription', 'guard_condition', 'client',
+                                      'service')))
+        self._found = [(kind, names[kind], self.by_pointer[kind]) for kind in self.KINDS
+                       if handles[kind]]
         self._one_node = len(self.nodes) <= 1
-
-    def set_hot(self, ids):
-        """Wait on the subscriptions whose ``id`` is in ``ids`` (not coroutines) and the
-        guard conditions alone in ``wait_hot``; ``hot`` lists them."""
-        self.hot = [(e, n) for e, n in self.entities['subscriptions']
-                    if id(e) in ids and id(e) not in self.coroutine]
-        self._hot_ws = None
-        if self.hot:
-            subs = [e.handle for e, _ in self.hot]
-            guards = self.handles['guards']
-            self._hot_ws = _rclpy.WaitSet(len(subs), len(guards), 0, 0, 0, 0,
-                                          self.executor._context.handle)
-            self._hot_enter = subs + guards
-            self._hot_adds = ([(self._hot_ws.add_subscription, h) for h in subs]
-                              + [(self._hot_ws.add_guard_condition, h) for h in guards])
-            self._hot_found = [
-                (kind, self.READY_NAMES[kind],
-                 {e.handle.pointer: (e, n) for e, n in
-                  (self.hot if kind == 'subscriptions' else self.entities[kind])})
-                for kind in ('subscriptions', 'guards')]
-
-    def next_timer_ns(self):
-        """ns until the first timer is due (0 if one is), or None without timers."""
-        due = None
-        for timer in self.timers:
-            try:
-                left = timer.time_until_next_call()
-            except InvalidHandle:
-                continue
-            if left is not None and (due is None or left < due):
-                due = max(left, 0)
-        return due
-
-    def wait_hot(self, timeout_nsec):
-        """Wait on the hot subscriptions and the guard conditions only.
-
-        Returns
-        -------
-        ready : list or None
-            The ready ``(kind, entity, node)`` in node order (the full wait's order for
-            these); None when the executor's own guard condition woke it (``wake``,
-            shutdown): the caller must not wait again before it refreshes.
-        """
-        ws, entered, ready = self._hot_ws, [], []
-        woken = False
-        context = self.executor._context
-        try:
-            for handle in self._hot_enter:
-                handle.__enter__()
-                entered.append(handle)
-            context.handle.__enter__()
-            entered.append(context.handle)
-            ws.clear_entities()
-            for add, handle in self._hot_adds:
-                add(handle)
-            ws.wait(timeout_nsec)
-            if self.executor._is_shutdown:
-                return None
-            if not context.ok():
-                raise ExternalShutdownException()
-            for kind, name, table in self._hot_found:
-                for pointer in ws.get_ready_entities(name):
-                    item = table.get(pointer)
-                    if item is not None:
-                        ready.append((kind, item[0], item[1]))
-                    else:
-                        woken = True        # the executor's guard conditions
-        finally:
-            for handle in reversed(entered):
-                handle.__exit__(None, None, None)
-        if not self._one_node and len(ready) > 1:
-            rank = {id(n): i for i, n in enumerate(self.nodes)}
-            ready.sort(key=lambda r: rank.get(id(r[2]), 0))     # stable: kinds in order
-        return None if woken and not ready else ready
 
     def wait(self, timeout_nsec):
         """Wait; return the ready ``(kind, entity, node)`` in rclpy's order."""
@@ -276,11 +175,6 @@ class LoopExecutor(SingleThreadedExecutor):
         self._dirty = True
         self._cache = None
         self._ready = collections.deque()
-        self._full_due = 0              # monotonic ns: the next wait is a full one from then
-        self._hot_ids = set()           # id of each hot subscription
-        self._hot_seen = {}             # id -> monotonic ns a wait last found it ready
-        self._found = {}                # id -> (monotonic ns, count): readiness, not hot yet
-        self._idle_check = 0            # monotonic ns of the next check for idle hot ones
 
     # rclpy calls wake() when a node's entities change, add/remove_node trigger the guard
     def wake(self):
@@ -312,9 +206,7 @@ class LoopExecutor(SingleThreadedExecutor):
         nodes = self.get_nodes()
         key = self._key(nodes)
         if self._cache is None or self._cache.key != key:
-            self._hot_ids.intersection_update(self._cache.ids if self._cache else ())
-            self._hot_seen = {i: t for i, t in self._hot_seen.items() if i in self._hot_ids}
-            self._cache = _WaitCache(self, nodes, key, self._hot_ids)
+            self._cache = _WaitCache(self, nodes, key)
             # ready entities that are gone are not run (a destroyed one raises InvalidHandle)
             ids = self._cache.ids
             self._ready = collections.deque(r for r in self._ready if id(r[1]) in ids)
@@ -339,72 +231,13 @@ class LoopExecutor(SingleThreadedExecutor):
                 self._refresh()
             timeout = timeout_sec.timeout if isinstance(timeout_sec, TimeoutObject) \
                 else timeout_sec
-            self._ready.extend(self._wait(timeout_sec_to_nsec(timeout)))
+            self._ready.extend(self._cache.wait(timeout_sec_to_nsec(timeout)))
             if self._dirty:
                 self._refresh()         # an entity went while we waited: drop the stale
         while self._ready:
             kind, entity, node = self._ready.popleft()
             if self._execute(kind, entity, node):
                 return
-
-    def _wait(self, timeout_nsec):
-        """The hot wait until a full one is due (module docstring), else the full wait;
-        ``timeout_nsec`` < 0: no limit."""
-        cache = self._cache
-        if cache.hot and timeout_nsec != 0:
-            now = time.monotonic_ns()
-            left = self._full_due - now
-            if left > 0:
-                ready = cache.wait_hot(left if timeout_nsec < 0 else min(left, timeout_nsec))
-                if ready:
-                    seen = time.monotonic_ns()
-                    for kind, entity, _ in ready:
-                        self._hot_seen[id(entity)] = seen
-                    return ready
-                if ready is None:
-                    return []
-                if timeout_nsec > 0:
-                    timeout_nsec = max(timeout_nsec - (time.monotonic_ns() - now), 0)
-        ready = cache.wait(timeout_nsec)
-        self._update_hot(cache, ready)
-        if cache.hot:
-            due = cache.next_timer_ns()
-            self._full_due = time.monotonic_ns() + (
-                _FULL_WAIT_NS if due is None else min(_FULL_WAIT_NS, due))
-        return ready
-
-    def _update_hot(self, cache, ready):
-        """After a full wait: a subscription ready ``HOT_AFTER`` times within ``HOT_WINDOW``
-        s becomes hot; one idle for ``HOT_IDLE`` s is not any more."""
-        now = time.monotonic_ns()
-        new = []
-        for kind, entity, _ in ready:
-            if kind != 'subscriptions':
-                continue
-            i = id(entity)
-            self._hot_seen[i] = now
-            if i in self._hot_ids:
-                continue
-            since, count = self._found.get(i, (now, 0))
-            if now - since > _HOT_WINDOW_NS:
-                since, count = now, 0
-            if count + 1 >= HOT_AFTER:
-                new.append(i)
-                self._found.pop(i, None)
-            else:
-                self._found[i] = (since, count + 1)
-        idle = set()
-        if now >= self._idle_check:
-            self._idle_check = now + _HOT_IDLE_NS
-            idle = {i for i in self._hot_ids if now - self._hot_seen.get(i, 0) > _HOT_IDLE_NS}
-            self._found = {i: v for i, v in self._found.items()
-                           if now - v[0] <= _HOT_WINDOW_NS}
-        if new or idle:
-            self._hot_ids.update(new)
-            self._hot_ids.difference_update(idle)
-            for i in idle:
-                self._hot_seen.pop(i, None)
-            cache.set_hot(self._hot_ids)
 
     def _execute(self, kind, entity, node):
         """Run one ready entity's callback; False if there was nothing to do."""
