@@ -212,7 +212,33 @@ def markdown(section, title, machine_line=()):
              + [fmt(r['cpu_ms_per_period'][p]) if p in r['cpu_ms_per_period'] else '-'
                 for p in procs] + [fmt(sum(r['cpu_ms_per_period'].values()))]
              for r in cpu_rows]))
+        series = [(r, in_series(r['cpu_ms_per_period'])) for r in cpu_rows
+                  if r['mode'] == 'processes']
+        series = [(r, ms) for r, ms in series if ms]
+        if series:
+            lines += ['', 'In lockstep the sim and the active controller take turns: a '
+                      'period is the sim\'s work, then the controller\'s (only what the '
+                      'sim does after publishing the state overlaps). So their CPU per '
+                      'period added up predicts the real-time factor of separate '
+                      'processes: about 1 / (that sum in ms). A factor of 1.0 needs the '
+                      'two under 1 ms of CPU per period together, whatever the other '
+                      'processes cost.', '']
+            lines.append(markdown_table(
+                ['scenario', 'sim + active controller, ms per period', '1 / sum',
+                 'real-time factor'],
+                [[r['scenario'], fmt(ms), fmt(1.0 / ms), fmt(r['rtf'])]
+                 for r, ms in series]))
     return lines
+
+
+def in_series(cpu):
+    """ms of CPU per period of the sim and the active controller (the one of the five
+    that used most) of a separate-processes run's ``cpu_ms_per_period``; None without."""
+    from robot_control_py import names
+    ctl = [cpu[c] for c in names.CONTROLLERS if c in cpu]
+    if names.SIM_NODE not in cpu or not ctl:
+        return None
+    return cpu[names.SIM_NODE] + max(ctl)
 
 
 def main(argv=None):
@@ -241,8 +267,11 @@ def main(argv=None):
                   f'{fig[key]["rtf_median"]:.2f} (runs: {", ".join(f"{r[0]:.2f}" for r in runs)})',
                   flush=True)
             for r in runs:
+                series = in_series(r[3]) if not one else None
                 print('  CPU ms per period: '
-                      + ', '.join(f'{k} {v:.3f}' for k, v in r[3].items()), flush=True)
+                      + ', '.join(f'{k} {v:.3f}' for k, v in r[3].items())
+                      + (f'; sim + active controller {series:.3f} (1 / sum '
+                         f'{1.0 / series:.2f})' if series else ''), flush=True)
     if not args.no_loops:
         lp = loops()
         fig['loops'] = lp
