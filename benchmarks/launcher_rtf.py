@@ -173,12 +173,14 @@ def run(quick, log, domain_id=None):
             runs.append({'scenario': scenario, 'mode': mode, 'rtf': rtf, 'wall_s': wall,
                          'sim_s': sim, 'rtf_runs': [t[0] for t in tries],
                          'cpu_ms_per_period': cpu})
+    import period_cost
+    cost = period_cost.run(quick, log, domain_id)
     targets = [{'section': 'launcher', 'name': f'launcher lockstep joint_step, '
                 f'{r["mode"].replace("_", " ")}: real-time factor',
                 'target': f'>= {RTF_TARGET[r["mode"]]:g}', 'measured': r['rtf'], 'unit': '',
                 'floor': '-', 'passed': r['rtf'] >= RTF_TARGET[r['mode']]}
                for r in runs if r['scenario'] == 'joint_step']
-    return {'runs': runs, 'duration_s': duration, 'targets': targets}
+    return {'runs': runs, 'duration_s': duration, 'targets': targets, 'period_cost': cost}
 
 
 def markdown(section, title, machine_line=()):
@@ -228,6 +230,9 @@ def markdown(section, title, machine_line=()):
                  'real-time factor'],
                 [[r['scenario'], fmt(ms), fmt(1.0 / ms), fmt(r['rtf'])]
                  for r, ms in series]))
+    if section.get('period_cost'):
+        import period_cost
+        lines += period_cost.markdown(section['period_cost'])
     return lines
 
 

@@ -17,7 +17,8 @@ Eight measurements (see docs/benchmarks.md for what each means and the latest nu
 7. ``recording``: recording completeness of a real-time and a lockstep launcher run
    (recorded / expected per loop topic, largest gap; ``benchmarks/recording.py``).
 8. ``launcher``: the full launcher (every node) in lockstep, separate processes and one
-   process, per scenario: the real-time factor (``benchmarks/launcher_rtf.py``).
+   process, per scenario: the real-time factor (``benchmarks/launcher_rtf.py``), and the
+   Python of one period without the messaging (``benchmarks/period_cost.py``).
 
 This is not a test: it measures and reports (medians and ratios from one run; the machine
 is a noisy shared VM). Where a target is missed it profiles (cProfile for the pure parts,
