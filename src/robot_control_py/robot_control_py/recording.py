@@ -419,6 +419,7 @@ class RunLog:
         self._raw_states = 0
         self._fallback = None
         self._live_next = {}
+        self._keeps = {}            # topic -> whether the log keeps it (keeps())
 
     @property
     def samples(self):
@@ -606,28 +607,32 @@ class RunLog:
     # -- serialized messages
     def keeps(self, topic):
         """Whether the log keeps ``topic`` (it has a handler for it)."""
-        return self.handler(topic) is not None
+        kept = self._keeps.get(topic)
+        if kept is None:
+            kept = self._keeps[topic] = self.handler(topic) is not None
+        return kept
 
-    def add_raw(self, topic, data, cls):
+    def add_raw(self, topic, data, cls, stamp=None):
         """One serialized message of ``topic`` (of class ``cls``), from a raw subscription.
 
-        Cheap: /clock and /joint_states advance :attr:`sim_time` from their stamp bytes,
-        /sim/status and /active_controller (rare) are handled at once, a controller's
-        state is decoded for :attr:`latest` at most every ``LIVE_DECODE_PERIOD`` s; the
-        bytes wait for :meth:`data` otherwise. Topics the log does not keep are ignored.
+        Cheap: /clock and /joint_states advance :attr:`sim_time` from their stamp bytes
+        (``stamp``, s, if the caller read it already), /sim/status and /active_controller
+        (rare) are handled at once, a controller's state is decoded for :attr:`latest` at
+        most every ``LIVE_DECODE_PERIOD`` s; the bytes wait for :meth:`data` otherwise.
+        Topics the log does not keep are ignored.
         """
         from rclpy.serialization import deserialize_message
         if topic in (names.SIM_STATUS, names.ACTIVE_CONTROLLER):
             self.handler(topic)(deserialize_message(data, cls))
             return
         if topic == names.CLOCK:
-            self.set_sim_time(cdr_stamp(data))
+            self.set_sim_time(cdr_stamp(data) if stamp is None else stamp)
             return
         if not self.keeps(topic):
             return
         if topic == names.JOINT_STATES:
             self._raw_states += 1
-            self.set_sim_time(cdr_stamp(data))
+            self.set_sim_time(cdr_stamp(data) if stamp is None else stamp)
         elif topic.endswith('/controller_state'):
             now = time.monotonic()
             if now >= self._live_next.get(topic, 0.0):
@@ -874,6 +879,7 @@ class Recorder:
                 self.received[topic] += 1
                 self.last_message = time.monotonic()
                 track.add(info.get('publication_sequence_number'))
+                t = None
                 if stamped:
                     t = cdr_stamp(data)
                     if t > stamps.get(topic, -1.0):
@@ -882,7 +888,7 @@ class Recorder:
                     self.recording.write(topic, data, info.get('received_timestamp'),
                                          info.get('source_timestamp'))
                 if log is not None:
-                    log.add_raw(topic, data, cls)
+                    log.add_raw(topic, data, cls, t)
 
             self._subs.append(self.node.create_subscription(
                 cls, topic, callback, adapted_qos(pubs, self._depth), raw=True,
