@@ -228,9 +228,9 @@ def test_commands_are_refused_or_finite_in_model_order(msg):
 
 @pytest.mark.ros
 def test_a_controller_never_raises_and_counts_each_bad_input(executor):
-    """A joint controller (inactive: no sim) gets random references, states and wrenches:
-    its callbacks never raise, and ``rejected_inputs`` goes up by exactly the messages the
-    converters refuse."""
+    """A joint controller (inactive: no sim) gets random references (as bytes), states,
+    wrenches and random bytes: its callbacks never raise, and ``rejected_inputs`` goes up
+    by exactly the messages the converters refuse."""
     from robot_control_py.nodes.joint_pid_controller import JointPidController
     node = JointPidController(context=executor.context)
     executor.add_node(node)
@@ -242,7 +242,7 @@ def test_a_controller_never_raises_and_counts_each_bad_input(executor):
         for msg in messages:
             before = node.rejected_inputs
             if isinstance(msg, JointTrajectory):
-                node._on_joint_reference(msg)
+                node._on_joint_reference(serialize_message(msg))     # taken as bytes
                 bad = _refused(joint_reference, msg, INDEX, node.limits)
             elif isinstance(msg, TaskReferenceMsg):
                 node._on_task_reference(msg)
@@ -253,11 +253,22 @@ def test_a_controller_never_raises_and_counts_each_bad_input(executor):
             elif isinstance(msg, bytes):        # anything on the wire: too short is refused
                 node.inputs._on_state(msg)
                 bad = len(msg) < 12
+                node._on_joint_reference(msg)   # as a set-point: refused unless it is one
+                bad += _refused(_bytes_reference, msg, node.limits)
             else:
                 node._on_wrench(msg)
                 bad = _refused(measured_wrench, msg)
             assert node.rejected_inputs == before + bad
     feed()
+
+
+def _bytes_reference(data, limits):
+    from rclpy.serialization import deserialize_message
+    try:
+        msg = deserialize_message(data, JointTrajectory)
+    except Exception:                                      # noqa: B902 - rclpy raises several
+        raise ValueError('not a JointTrajectory') from None
+    return joint_reference(msg, INDEX, limits)
 
 
 def _refused(convert, *args):

@@ -183,6 +183,66 @@ def test_message_writer_controller_state_and_command():
         sz.MessageWriter(Int32MultiArray(data=[1, 2]), ['data'])
 
 
+def test_joint_trajectory_reader_reads_what_joint_reference_reads_and_refuses_the_same():
+    """JointTrajectoryReader: the generator's bytes (after the first, read from the buffer)
+    give the JointReference ``conversions.joint_reference`` gives for the message, names in
+    another order included; a non-finite value or one beyond the limits is refused on the
+    fast path with the same error; another layout, rclpy's own bytes and garbage go
+    through the message."""
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message, serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from robot_control_py.model import load_robot
+    robot = load_robot('panda')
+    model = list(robot.joint_names)
+    index = cv.JointIndex(model, 'panda')
+    limits = cv.ReferenceLimits.from_robot(robot)
+    rng = np.random.default_rng(11)
+    home = np.asarray(robot.home)
+
+    def expected(data, lim=limits):
+        return cv.joint_reference(deserialize_message(data, JointTrajectory), index, lim)
+
+    def same(a, b):
+        for x, y in ((a.q, b.q), (a.dq, b.dq), (a.ddq, b.ddq)):
+            np.testing.assert_array_equal(x, y)
+    for order in (model, model[::-1]):
+        reader = sz.JointTrajectoryReader(index)
+        writer = sz.JointTrajectoryBytes(order)
+        perm = [model.index(n) for n in order]
+        for k in range(5):
+            ref = JointReference(q=(home + 0.05 * rng.normal(size=7))[perm],
+                                 dq=0.1 * rng.normal(size=7), ddq=0.1 * rng.normal(size=7))
+            data = writer(ref, Time(sec=k, nanosec=7))
+            same(reader(data, limits), expected(data))
+            same(reader(data), expected(data, None))
+            assert reader.stamp(data) == cv.stamp_seconds(Time(sec=k, nanosec=7))
+            assert reader._size == len(data)
+        for field, value, match in (('q', np.nan, 'non-finite positions'),
+                                    ('ddq', np.inf, 'non-finite accelerations'),
+                                    ('q', 10.0, None)):
+            bad = JointReference(q=ref.q.copy(), dq=ref.dq, ddq=ref.ddq.copy())
+            getattr(bad, field)[2] = value
+            data = writer(bad, Time(sec=9))
+            assert reader._known_layout(data)            # the fast path refuses it
+            with pytest.raises(ValueError) as fast:
+                reader(data, limits)
+            with pytest.raises(ValueError) as slow:
+                expected(data)
+            assert str(fast.value) == str(slow.value)
+            if match:
+                assert match in str(fast.value)
+    msg = JointTrajectory(joint_names=model, points=[JointTrajectoryPoint(
+        positions=list(home))])                          # no velocities: another layout
+    same(reader(serialize_message(msg), limits), cv.joint_reference(msg, index, limits))
+    two = JointTrajectory(points=[JointTrajectoryPoint(positions=list(home))] * 2)
+    with pytest.raises(ValueError, match='2 points'):
+        reader(serialize_message(two))
+    for garbage in (b'', b'\x00\x01\x00\x00' + bytes(7), bytes(range(200))):
+        with pytest.raises(ValueError):
+            reader(garbage)
+
+
 def test_generator_set_points_as_bytes():
     """JointTrajectoryBytes and TaskReferenceBytes: the bytes deserialise to what
     conversions.joint_trajectory and conversions.task_reference_msg make, over a stream

@@ -6,8 +6,9 @@ and strings every time, about 13-23 us a message here, more with cold caches);
 publish their per-period messages this way: the sim its JointState and WrenchStamped, the
 controllers their JointCommand and ControllerState, the generator its set-points. The
 controllers and the generator take ``/joint_states`` as bytes too (``JointStateReader``),
-and the sim its commands (``JointCommandReader``): a message with the layout of the last
-one is read without building the message.
+the controllers ``/joint_reference`` (``JointTrajectoryReader``) and the sim its commands
+(``JointCommandReader``): a message with the layout of the last one is read without
+building the message.
 """
 
 import re
@@ -17,11 +18,13 @@ import numpy as np
 
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from robot_control_py.conversions import (cdr_stamp, cdr_stamp_ns, fill_controller_state,
-                                          float_array, joint_state, joint_trajectory,
-                                          NS_PER_S, stamp_nanoseconds, task_reference_msg)
-from robot_control_py.laws.base import RobotState
+                                          float_array, joint_reference, joint_state,
+                                          joint_trajectory, NS_PER_S, stamp_nanoseconds,
+                                          task_reference_msg)
+from robot_control_py.laws.base import JointReference, RobotState
 from robot_control_py.spatial import matrix_quaternion
 from robot_interfaces_msgs.msg import JointCommand
 
@@ -243,6 +246,56 @@ class JointStateReader(_LayoutReader):
         return state
 
 
+class JointTrajectoryReader(_LayoutReader):
+    """``/joint_reference`` (JointTrajectory, one point) as CDR bytes -> ``JointReference``,
+    as ``conversions.joint_reference`` reads it.
+
+    A set-point whose bytes have the layout of the last one read through the message (the
+    same length, names, sizes and other fields: what one generator publishes) is read from
+    the buffer: its positions, velocities and accelerations, with the same checks (finite,
+    then ``limits``) and errors. Anything else is deserialised and goes through
+    ``conversions.joint_reference``.
+
+    Parameters
+    ----------
+    index : JointIndex
+    """
+
+    MSG = JointTrajectory
+    FIELDS = ('points.0.positions', 'points.0.velocities', 'points.0.accelerations')
+    LABELS = ('positions', 'velocities', 'accelerations')
+
+    def __init__(self, index):
+        super().__init__()
+        self.index = index
+        self._arrays = ()               # (offset, count) of each of FIELDS
+        self._idx = None
+
+    def __call__(self, data, limits=None):
+        """Bytes -> ``JointReference`` in model order, checked against ``limits``
+        (``ReferenceLimits``) if given; ValueError as ``joint_reference`` (or for bytes
+        that are not a JointTrajectory)."""
+        if self._known_layout(data):
+            idx, out = self._idx, []
+            for label, (off, n) in zip(self.LABELS, self._arrays):
+                v = np.frombuffer(data, '<f8', n, off)
+                if not np.isfinite(v).all():
+                    raise ValueError(f'non-finite {label}')
+                out.append(v.copy() if idx is None else v[idx])
+            ref = JointReference(*out)
+            return ref if limits is None else limits.check(ref)
+        msg = self._message(data)
+        ref = joint_reference(msg, self.index, limits)
+        pt, n = msg.points[0], self.index.n
+        if len(pt.velocities) == n and len(pt.accelerations) == n:
+            slots = self._learn_layout(data, msg)
+            if slots is not None:
+                self._arrays = tuple((off, k) for off, _, k in slots)
+                self._idx = (self.index.gather(msg.joint_names) if len(msg.joint_names)
+                             else None)
+        return ref
+
+
 class CommandFields:
     """What the sim checks of one JointCommand (``JointCommandReader``).
 
@@ -383,7 +436,7 @@ class JointTrajectoryBytes:
     """The generator's JointTrajectory set-point (one point: positions, velocities,
     accelerations) as bytes, laid out anew when the size changes."""
 
-    VARIABLE = ('points.0.positions', 'points.0.velocities', 'points.0.accelerations')
+    VARIABLE = JointTrajectoryReader.FIELDS
 
     def __init__(self, joint_names):
         self.joint_names, self._n, self._writer = list(joint_names), None, None

@@ -151,6 +151,7 @@ class ControllerNode(LoopNode):
         self._pending = None            # (model, law) built by the validation, to commit
         self.index = JointIndex(self.joint_names, values['robot'])
         self.states = serialized.JointStateReader(self.index)   # /joint_states bytes
+        self.joint_references = serialized.JointTrajectoryReader(self.index)   # and these
         self.cycle = ControlCycle(
             self.make_law(values, self.model), self.model.robot, fallback=self._fallback,
             log=self._log_event, wrench_timeout=values.get('wrench_timeout', 0.05))
@@ -403,28 +404,29 @@ class ControllerNode(LoopNode):
         else:
             self.cycle.observe(t)
 
-    def _on_joint_reference(self, msg):
-        self._take_reference(msg, conversions.joint_reference, self.index, self.limits)
+    def _on_joint_reference(self, data):    # bytes: serialized.JointTrajectoryReader
+        what = 'posture (/joint_reference): ' if self.law.reference_kind == 'task' else ''
+        self._take_reference(self.joint_references, data, what)
 
     def _on_task_reference(self, msg):
-        self._take_reference(msg, conversions.task_reference, self.limits)
+        self._take_reference(conversions.task_reference, msg)
 
-    def _take_reference(self, msg, convert, *args):
-        """Store ``convert(msg)`` as the next set-point or posture, or count the rejection."""
-        stamp = stamp_seconds(msg.header.stamp)
+    def _take_reference(self, convert, data, what=''):
+        """Store ``convert(data, limits)`` as the next set-point or posture, or count the
+        rejection (which changes nothing)."""
+        try:
+            ref = convert(data, self.limits)
+        except ValueError as exc:
+            self._reject('reference', what + str(exc))
+            return
+        stamp = (self.joint_references.stamp(data) if convert is self.joint_references
+                 else stamp_seconds(data.header.stamp))
         if 0.0 < stamp < self._reset_time - 1e-9:
             return                      # streamed before a sim reset: old, not an error
         if self.cycle.t_state is None:
             self.cycle.observe(stamp)   # before any state: its stamp dates it (hand-over age)
-        try:
-            ref = convert(msg, *args)
-        except ValueError as exc:
-            what = ('posture (/joint_reference): ' if convert is conversions.joint_reference
-                    and self.law.reference_kind == 'task' else '')
-            self._reject('reference', what + str(exc))
-            return
         if self.cycle.offer(ref, stamp) == 'reference':
-            self._reference_arrived(msg)
+            self.inputs.released(self.sync.arrived(stamp))
 
     def _on_wrench(self, msg):
         t = stamp_seconds(msg.header.stamp)
@@ -433,9 +435,6 @@ class ControllerNode(LoopNode):
         except ValueError as exc:
             self._reject('wrench', str(exc))
         self.inputs.released(self.sync.wrench_arrived(t))     # a bad one: the cycle holds
-
-    def _reference_arrived(self, msg):
-        self.inputs.released(self.sync.arrived(stamp_seconds(msg.header.stamp)))
 
     # -- the control cycle ------------------------------------------------------------------
 

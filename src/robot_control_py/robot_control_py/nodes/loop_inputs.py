@@ -33,9 +33,9 @@ class LoopInputs:
     Parameters
     ----------
     node : ControllerNode
-        The node: its ``_on_joint_state`` (bytes and stamp), ``_on_joint_reference``,
-        ``_on_task_reference`` and ``_on_wrench`` take the messages (``states`` reads the
-        stamp of the bytes), ``_ask_sim`` asks the sim for the switch;
+        The node: its ``_on_joint_state`` (bytes and stamp), ``_on_joint_reference``
+        (bytes), ``_on_task_reference`` and ``_on_wrench`` take the messages (``states``
+        reads the stamp of the bytes), ``_ask_sim`` asks the sim for the switch;
         ``_state_msg`` (the latest state) and ``sync`` are cleared when the inputs close.
 
     Attributes
@@ -130,9 +130,11 @@ class LoopInputs:
         node, sub = self.node, self._subscribe
         # Depth 1: after a stall the node answers the newest state, never a backlog of old
         # ones (a command computed from a stale state is worse than none). Bytes: the node
-        # reads them (``node.states``, serialized.JointStateReader).
+        # reads them (``node.states``, serialized.JointStateReader), and the joint
+        # references (``node.joint_references``, serialized.JointTrajectoryReader).
         subs = [sub(JointState, names.JOINT_STATES, self._on_state, 1, raw=True),
-                sub(JointTrajectory, names.JOINT_REFERENCE, node._on_joint_reference, 10)]
+                sub(JointTrajectory, names.JOINT_REFERENCE, node._on_joint_reference, 10,
+                    raw=True)]
         if node.REFERENCE == 'task':
             subs.append(sub(TaskReferenceMsg, names.TASK_REFERENCE, node._on_task_reference,
                             10))
