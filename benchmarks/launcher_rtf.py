@@ -222,9 +222,9 @@ def markdown(section, title, machine_line=()):
                       'period is the sim\'s work, then the controller\'s (only what the '
                       'sim does after publishing the state overlaps). So their CPU per '
                       'period added up predicts the real-time factor of separate '
-                      'processes: about 1 / (that sum in ms). A factor of 1.0 needs the '
-                      'two under 1 ms of CPU per period together, whatever the other '
-                      'processes cost.', '']
+                      'processes: about 1 / (that sum in ms), the runs reading a few per '
+                      'cent below it. A factor of 1.0 needs the two under about 0.9 ms of '
+                      'CPU per period together, whatever the other processes cost.', '']
             lines.append(markdown_table(
                 ['scenario', 'sim + active controller, ms per period', '1 / sum',
                  'real-time factor'],

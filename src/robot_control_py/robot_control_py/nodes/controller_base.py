@@ -151,7 +151,7 @@ class ControllerNode(LoopNode):
         self._pending = None            # (model, law) built by the validation, to commit
         self.index = JointIndex(self.joint_names, values['robot'])
         self.states = serialized.JointStateReader(self.index)   # /joint_states bytes
-        self.joint_references = serialized.JointTrajectoryReader(self.index)   # and these
+        self.joint_references = serialized.JointTrajectoryReader(self.index)  # references
         self.cycle = ControlCycle(
             self.make_law(values, self.model), self.model.robot, fallback=self._fallback,
             log=self._log_event, wrench_timeout=values.get('wrench_timeout', 0.05))
