@@ -23,6 +23,7 @@ LAYERS = {
     'robot_control_py.registry': 5, 'robot_control_py.ros_env': 5,
     'robot_control_py.diagnostics': 5, 'robot_control_py.base_node': 5,
     'robot_control_py.executor': 5, 'robot_control_py.serialized': 5,
+    'robot_control_py.tap': 5,
     'robot_control_py.nodes': 6, 'robot_sim_py.sim_node': 6, 'robot_control_py.recording': 6,
     'robot_control_py.results': 6, 'robot_control_py.plots': 6, 'robot_control_py.quality': 6,
     'robot_sim_py.tf_publisher': 6,

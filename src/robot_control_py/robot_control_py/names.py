@@ -46,6 +46,22 @@ def command_topic(controller):
     return f'/{controller}/commands'
 
 
+#: The loop nodes' parameter that names their tap file (robot_control_py.tap).
+RECORD_FILE_PARAM = 'record_file'
+
+
+def tapped_topics(nodes):
+    """The loop topics that the nodes ``nodes`` (sim, generator, controllers) write to their
+    tap files when their ``record_file`` is set (robot_control_py.tap)."""
+    out = []
+    if SIM_NODE in nodes:
+        out += [JOINT_STATES, WRENCH]
+    if TRAJECTORY in nodes:
+        out += [JOINT_REFERENCE, TASK_REFERENCE]
+    return tuple(out) + tuple(f'/{c}/{t[2:]}' for c in CONTROLLERS if c in nodes
+                              for t in (CONTROLLER_COMMANDS, CONTROLLER_STATE))
+
+
 ACTIVE_CONTROLLER = '/active_controller'
 #: std_msgs/String, transient local: the URDF the sim runs (robot_state_publisher's topic).
 ROBOT_DESCRIPTION = '/robot_description'

@@ -612,14 +612,15 @@ class RunLog:
             kept = self._keeps[topic] = self.handler(topic) is not None
         return kept
 
-    def add_raw(self, topic, data, cls, stamp=None):
+    def add_raw(self, topic, data, cls, stamp=None, when=None):
         """One serialized message of ``topic`` (of class ``cls``), from a raw subscription.
 
         Cheap: /clock and /joint_states advance :attr:`sim_time` from their stamp bytes
         (``stamp``, s, if the caller read it already), /sim/status and /active_controller
         (rare) are handled at once, a controller's state is decoded for :attr:`latest` at
         most every ``LIVE_DECODE_PERIOD`` s; the bytes wait for :meth:`data` otherwise.
-        Topics the log does not keep are ignored.
+        Topics the log does not keep are ignored. ``when``: the message's sim time (s)
+        should its stamp not be sim time (default: the latest sim time).
         """
         from rclpy.serialization import deserialize_message
         if topic in (names.SIM_STATUS, names.ACTIVE_CONTROLLER):
@@ -641,7 +642,7 @@ class RunLog:
                 if msg.active and len(msg.error):
                     name = msg.controller or topic.strip('/').split('/')[0]
                     self.latest['error'][name] = float(np.linalg.norm(msg.error))
-        self._pending.append((topic, cls, data, self.sim_time))
+        self._pending.append((topic, cls, data, self.sim_time if when is None else when))
 
     def decode_pending(self):
         """Deserialise the messages :meth:`add_raw` kept, in arrival order; returns how many."""
@@ -1069,6 +1070,78 @@ class RecorderThread:
         self._thread.join(timeout=5.0)
         self.recorder.close()
         self.node.destroy_node()
+
+
+def merge_taps(paths, recording=None, log=None):
+    """Write the messages of the nodes' tap files (:mod:`robot_control_py.tap`) into
+    ``recording`` and ``log``, in each file's order, once the nodes have closed them.
+
+    Parameters
+    ----------
+    paths : list of str
+        Tap files (one per node).
+    recording : McapRecording, optional
+    log : RunLog, optional
+        Fed the topics it keeps (:meth:`RunLog.keeps`).
+
+    Returns
+    -------
+    sequence : dict
+        topic -> :class:`SequenceTrack` of the messages read, numbered 1, 2, ... in the
+        order they were published (as DDS numbers a writer's messages).
+    problems : list of str
+        What may be missing: a file that is absent, unreadable or was not closed (its node
+        was killed: its last messages may be lost), or whose counts differ from its
+        messages.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from robot_control_py.tap import TAP_METADATA
+    sequence, problems, classes = {}, [], {}
+    for path in paths:
+        name = os.path.basename(path)
+        if not os.path.exists(path):
+            problems.append(f'no tap file {name} (its node did not start recording)')
+            continue
+        schemas, channels, read, closed = {}, {}, {}, None
+        try:
+            with open(path, 'rb') as f:
+                for rec in StreamReader(f).records:
+                    if isinstance(rec, Message):
+                        topic, cls, keep, stamped = channels[rec.channel_id]
+                        sequence[topic].add(rec.sequence + 1)
+                        read[topic] += 1
+                        if recording is not None:
+                            recording.write(topic, rec.data, rec.log_time, rec.publish_time)
+                        if keep:     # the stamp is sim time, 0 included
+                            log.add_raw(topic, rec.data, cls, when=cdr_stamp(rec.data)
+                                        if stamped else None)
+                    elif isinstance(rec, Schema):
+                        schemas[rec.id] = rec.name
+                    elif isinstance(rec, Channel):
+                        type_name = schemas[rec.schema_id]
+                        if type_name not in classes:
+                            classes[type_name] = message_class(type_name)
+                        if recording is not None:
+                            recording.add_topic(rec.topic, type_name)
+                        cls = classes[type_name]
+                        channels[rec.id] = (rec.topic, cls,
+                                            log is not None and log.keeps(rec.topic),
+                                            starts_with_stamp(cls))
+                        sequence.setdefault(rec.topic, SequenceTrack())
+                        read.setdefault(rec.topic, 0)
+                    elif isinstance(rec, Metadata) and rec.name == TAP_METADATA:
+                        closed = {k: int(v) for k, v in rec.metadata.items()}
+        except (McapError, EOFError, KeyError, ValueError) as err:
+            problems.append(f'tap file {name} is cut short ({type(err).__name__}: {err})')
+        if closed is None:
+            problems.append(f'tap file {name} was not closed (its node did not exit '
+                            'cleanly): its last messages may be missing')
+        else:
+            problems += [f'tap file {name}: {read.get(t, 0)} of {n} {t} read'
+                         for t, n in closed.items() if read.get(t, 0) != n]
+    return sequence, problems
 
 
 def read_topics(path):

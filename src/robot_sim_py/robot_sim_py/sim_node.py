@@ -40,6 +40,7 @@ from robot_control_py.model import robot_names
 from robot_control_py.params import Bool, Float, FloatArray, Int, ParameterTable, String
 from robot_control_py.ros_env import run
 from robot_control_py.serialized import JointCommandReader, JointStateBytes, WrenchBytes
+from robot_control_py.tap import RECORD_FILE
 from robot_interfaces_msgs.msg import JointCommand, SimStatus
 from robot_interfaces_msgs.srv import ApplyWrench, ResetSim, SwitchController
 from robot_sim_py.sim_core import SimCore, SimDiverged
@@ -147,6 +148,7 @@ SPECS = (
           'published once at start-up either way)'),
     Float('diagnostics_rate', 1.0, 0.0, 100.0,
           '/diagnostics messages per second of wall time (also while paused); 0 = none'),
+    RECORD_FILE,
 )
 
 
@@ -305,8 +307,8 @@ class SimNode(LoopNode):
         qos = QoSProfile(depth=10)
         loop = QoSProfile(depth=names.LOOP_HISTORY)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._js_pub = self.create_publisher(JointState, names.JOINT_STATES, loop)
-        self._wrench_pub = self.create_publisher(WrenchStamped, names.WRENCH, loop)
+        self._js_pub = self.create_publisher(JointState, names.JOINT_STATES, loop, tap=True)
+        self._wrench_pub = self.create_publisher(WrenchStamped, names.WRENCH, loop, tap=True)
         self._clock_pub = self.create_publisher(Clock, names.CLOCK, loop)
         self._status_pub = self.create_publisher(SimStatus, names.SIM_STATUS, loop)
         self.create_subscription(SimStatus, names.SIM_STATUS, self._on_other_status, qos)

@@ -38,16 +38,18 @@ class Conductor:
     recording : McapRecording or None
     errors : list, optional
         Where the recorder's thread puts an exception (as text).
+    exclude : collection of str
+        Topics not to record (the nodes' taps hold them).
     """
 
-    def __init__(self, context, log, recording, errors=None):
+    def __init__(self, context, log, recording, errors=None, exclude=()):
         from rclpy.node import Node
         from robot_control_py.recording import RecorderThread
         self.node = Node(LAUNCHER_NODE, context=context)
         self.log = log
         # The recorder has a node and a thread of its own (issue 15).
         self.recording_thread = RecorderThread(context, recording, log, errors=errors,
-                                               discovery_period=0.25)
+                                               discovery_period=0.25, exclude=exclude)
         self.recorder = self.recording_thread.recorder
         self.progress = float('nan')
         self.t_request = float('nan')
@@ -195,7 +197,11 @@ class RosSide:
         # 7.1: 'null argument to internal routine'): the launcher's node keeps its own.
         self.executor = make_executor('multi' if args.executor == 'multi' else 'single',
                                       self.context)
-        self.conductor = Conductor(self.context, log, self.recording, self.errors)
+        # What the nodes write to their taps (run.tap_files) is not taken over DDS: each
+        # reader of a loop topic costs the loop about 30 % (issue 15).
+        tapped = [n for n in plan.nodes if plan.params[n].get(names.RECORD_FILE_PARAM)]
+        self.conductor = Conductor(self.context, log, self.recording, self.errors,
+                                   exclude=names.tapped_topics(tapped))
         self.executor.add_node(self.conductor.node)
         executors = [self.executor]
         if args.one_process:

@@ -29,9 +29,11 @@ def _graph_missing(plan, conductor):
     if not missing:
         topics = [names.JOINT_STATES] + [f'/{c}/controller_state' for c in plan.nodes
                                          if c in names.CONTROLLERS]
-        missing = [t for t in topics if t not in conductor.recorder.topics]
-    if not missing and conductor.recorder.received.get(names.JOINT_STATES, 0) == 0:
-        missing = [f'first {names.JOINT_STATES} message']
+        graph = {t for t, _ in conductor.node.get_topic_names_and_types()}
+        missing = [t for t in topics if t not in graph]
+    # sim time comes from /clock (the states are in the sim's tap)
+    if not missing and conductor.recorder.received.get(names.CLOCK, 0) == 0:
+        missing = [f'first {names.CLOCK} message']
     return missing
 
 
@@ -89,13 +91,6 @@ def run_scenario(run, conductor):
             f'{", lockstep" if run.args.lockstep else ""}')
     active = follow_schedule(run, conductor)
     run.t_end = run.t_start + plan.duration
-    if run.args.lockstep:
-        # The sim runs ahead of what the recorder has taken: let the recording reach the
-        # run's last state (the results come from it), so that lockstep runs compare.
-        deadline = time.monotonic() + 10.0
-        while log.state_time < run.t_end - 1e-9 and time.monotonic() < deadline:
-            run.check()
-            time.sleep(0.01)
     run.progress.show(status_line(plan, plan.duration, active, log), force=True)
     run.progress.end()
     wait_recorded(run, conductor, active)

@@ -44,8 +44,11 @@ class Progress:
 
 
 def status_line(plan, t, active, log):
-    """``[scenario] t / duration  controller |e| RTF`` for scenario time ``t`` (s)."""
-    err = log.latest['error'].get(active, float('nan'))
+    """``[scenario] t / duration  controller RTF`` for scenario time ``t`` (s), with the
+    tracking error ``|e|`` when the launcher takes the controller's states over DDS (not
+    from its tap)."""
+    err = log.latest['error'].get(active)
     rtf = log.latest['rtf']
     return (f'[{plan.scenario.name}] t {max(t, 0.0):6.2f} / {plan.duration:.2f} s  '
-            f'{active or "-":28s} |e| {err:9.2e}  RTF {rtf:5.2f}')
+            f'{active or "-":28s}' + ('' if err is None else f' |e| {err:9.2e}')
+            + f'  RTF {rtf:5.2f}')

@@ -65,12 +65,14 @@ def run_quality(run, data, t0, t1):
             lines[-1] += f'; every message of the other {len(exact)} topics with one publisher'
     if run.unrecorded:
         lines.append(f'recording: short of the scenario end on {", ".join(run.unrecorded)}')
+    lines += [f'recording: {p}' for p in run.tap_problems]
     realtime = q.realtime_verdict(data.status_t, data.status, t0, t1,
                                   lockstep=bool(run.args.lockstep), load=q.machine_load())
     warnings = q.warning_summary(_log_lines(run.run_dir))
     table = list(lines[:1]) + ([f'recording INCOMPLETE: {len(incomplete)} topic(s) lost '
                                 f'messages; the numbers above come from what was recorded']
-                               if incomplete or run.unrecorded else [])
+                               if incomplete or run.unrecorded or run.tap_problems
+                               else [])
     table += list(realtime.lines[:1])
     return {'counts': counts, 'realtime': realtime, 'warnings': warnings,
             'table_lines': table, 'recording_lines': lines,
@@ -108,6 +110,7 @@ def finish(run, log, recording, kinematics, effort_limit, out=sys.stdout):
                             active_events=data.active_events, recorded_messages=counts,
                             recording=[c.to_dict() for c in quality['counts']],
                             unrecorded=list(run.unrecorded),
+                            tap_problems=list(run.tap_problems),
                             real_time=_asdict(quality['realtime']),
                             warnings=[dict(zip(('count', 'level', 'node', 'message'), w))
                                       for w in quality['warnings']]))

@@ -84,6 +84,8 @@ class Run:
         self.t_start = None
         self.t_end = None
         self.unrecorded = []
+        self.taps = tap_files(plan, run_dir)
+        self.tap_sequence, self.tap_problems = {}, []
         self.info = {'argv': sys.argv, 'scenario': plan.scenario.path, 'robot': plan.robot,
                      'controllers': plan.controllers, 'switch_times': plan.switch_times,
                      'duration': plan.duration, 'lockstep': bool(args.lockstep),
@@ -119,8 +121,9 @@ class Run:
         except ChildDied as err:
             raise LaunchError(str(err)) from None
 
-    def stop(self, ros):
-        """Stop the children and this process's ROS side; return {child: exit code}."""
+    def stop(self, ros, log=None):
+        """Stop the children and this process's ROS side, then merge the nodes' tap files
+        into the recording and ``log``; return {child: exit code}."""
         self.progress.end()
         codes = self.children.stop()
         # The recording goes on until the nodes have stopped and what their last messages
@@ -131,8 +134,34 @@ class Run:
         # same race as ros/joint_state_publisher#117).
         self.shutdown_errors = {name: c for name, c in codes.items() if c not in (0, None)
                                 and not (self.failure and name in self.failure)}
+        if ros.context is not None:
+            self.merge_taps(ros.recording, log)
         ros.close()
         return codes
+
+    def merge_taps(self, recording, log):
+        """The loop topics the nodes wrote to their tap files, into ``recording`` and
+        ``log``; the files are deleted when nothing was amiss."""
+        from robot_control_py.recording import merge_taps
+        paths = list(self.taps.values())
+        self.tap_sequence, self.tap_problems = merge_taps(paths, recording, log)
+        if not self.tap_problems:
+            for path in paths:
+                os.remove(path)
+
+
+def tap_files(plan, run_dir):
+    """node -> its tap file (``record_file``, robot_control_py.tap): every node of the plan
+    writes what it publishes on the loop topics to ``<run_dir>/taps/<node>.mcap``, unless
+    ``-p`` gave it another file or '' (then the recorder takes its topics over DDS)."""
+    out = {}
+    for name in plan.nodes:
+        path = plan.params[name].setdefault(names.RECORD_FILE_PARAM,
+                                            os.path.join(run_dir, 'taps', f'{name}.mcap'))
+        if path:
+            out[name] = str(path)
+            os.makedirs(os.path.dirname(os.path.abspath(out[name])), exist_ok=True)
+    return out
 
 
 def _environment(args, plan):
@@ -192,7 +221,7 @@ def execute(args, plan, run_dir, out=sys.stdout):
         code, interrupted = _run_phases(run, ros, env, log)
     finally:
         with _shielded():
-            codes = run.stop(ros)
+            codes = run.stop(ros, log)
     _say_outcome(run, interrupted)
     run.info.update(exit_code=code, failure=run.failure, interrupted=interrupted,
                     t_start=run.t_start, t_end=run.t_end,
@@ -200,7 +229,9 @@ def execute(args, plan, run_dir, out=sys.stdout):
                     sequence=None if ros.conductor is None else {
                         t: {'first': q.first, 'last': q.last, 'count': q.count,
                             'backwards': q.backwards}
-                        for t, q in ros.conductor.recorder.sequence.items()},
+                        for t, q in {**ros.conductor.recorder.sequence,
+                                     **run.tap_sequence}.items()},
+                    tap_problems=run.tap_problems,
                     exit_codes=codes, shutdown_errors=run.shutdown_errors)
     run.write_info()
     if log.samples:

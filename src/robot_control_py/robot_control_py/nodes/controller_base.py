@@ -221,9 +221,9 @@ class ControllerNode(LoopNode):
     def _create_interfaces(self):
         self.inputs = LoopInputs(self)  # states, references, wrench: while activating/commanding
         self.create_subscription(SimStatus, names.SIM_STATUS, self._on_sim_status, 10)
-        depth = names.LOOP_HISTORY      # a recorder may read them seconds late
-        self._cmd_pub = self.create_publisher(JointCommand, names.CONTROLLER_COMMANDS, depth)
-        self._state_pub = self.create_publisher(ControllerState, names.CONTROLLER_STATE, depth)
+        loop = dict(qos_profile=names.LOOP_HISTORY, tap=True)   # a reader may be seconds late
+        self._cmd_pub = self.create_publisher(JointCommand, names.CONTROLLER_COMMANDS, **loop)
+        self._state_pub = self.create_publisher(ControllerState, names.CONTROLLER_STATE, **loop)
         self._activate_client = self.create_client(SwitchController, names.SRV_ACTIVATE)
 
     @property

@@ -9,6 +9,7 @@ from robot_control_py import conversions
 from robot_control_py.design import max_stable_natural_frequency, sampled_stability_problem
 from robot_control_py.model import robot_names
 from robot_control_py.params import Bool, Float, Int, String
+from robot_control_py.tap import RECORD_FILE
 
 
 #: What the descriptions say about a gain the active gain mode or law does not use.
@@ -115,6 +116,7 @@ def _loop_specs():
         Float('diagnostics_rate', 1.0, 0.0, 100.0,
               '/diagnostics messages per second of wall time (rate, cycle time, holds, '
               'rejections, protective stop); 0 = none.'),
+        RECORD_FILE,
     )
 
 

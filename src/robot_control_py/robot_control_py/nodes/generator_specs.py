@@ -3,6 +3,7 @@
 from robot_control_py.model import robot_names
 from robot_control_py.nodes.follow_joint_trajectory import SPECS as FOLLOW_SPECS
 from robot_control_py.params import Bool, Float, String
+from robot_control_py.tap import RECORD_FILE
 from robot_control_py.trajectory.goals import JOINT_PROFILES, POSE_PROFILES
 from robot_control_py.trajectory.scenario import JOINT_TRAPEZOID_SCALE, TASK_TRAPEZOID_DEFAULTS
 
@@ -52,4 +53,5 @@ SPECS = (
          'publish the set-points from the /joint_states callback instead of a timer: sampled '
          'at and stamped with the state stamp, for each state at least 1/rate after the last '
          'published one (for a lockstep sim)', read_only=True),
+    RECORD_FILE,
 ) + FOLLOW_SPECS

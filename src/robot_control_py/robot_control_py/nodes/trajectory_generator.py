@@ -135,8 +135,10 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
 
     def _create_interfaces(self):
         depth = names.LOOP_HISTORY      # a recorder may read them seconds late
-        self._pub_joint = self.create_publisher(JointTrajectory, names.JOINT_REFERENCE, depth)
-        self._pub_task = self.create_publisher(TaskReferenceMsg, names.TASK_REFERENCE, depth)
+        self._pub_joint = self.create_publisher(JointTrajectory, names.JOINT_REFERENCE, depth,
+                                                tap=True)
+        self._pub_task = self.create_publisher(TaskReferenceMsg, names.TASK_REFERENCE, depth,
+                                               tap=True)
         self._pub_progress = self.create_publisher(Float64, names.TRAJECTORY_PROGRESS, 10)
         self.stream = SetPointStream(self, 1.0 / self._p['rate'], self._sync,
                                      self._p['yield_after'])
