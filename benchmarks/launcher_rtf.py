@@ -260,11 +260,16 @@ def main(argv=None):
     fig = {}
     launchers = [None] + args.launch
     for label, one in (('processes', False), ('one_process', True)):
+        # interleaved (this checkout, the others, this one again...): the VM's speed drifts
+        runs_of = {launch: [] for launch in launchers}
+        for _ in range(args.repeat):
+            for launch in launchers:
+                runs_of[launch].append(launcher_rtf(args.scenario, one, args.duration,
+                                                    launch=launch,
+                                                    extra=['--from-source'] if launch else ()))
         for launch in launchers:
             key = f'launcher_{label}' + (f' {launch}' if launch else '')
-            runs = [launcher_rtf(args.scenario, one, args.duration, launch=launch,
-                                 extra=['--from-source'] if launch else ())
-                    for _ in range(args.repeat)]
+            runs = runs_of[launch]
             fig[key] = {'rtf': [r[0] for r in runs], 'wall_s': [r[1] for r in runs],
                         'rtf_median': statistics.median(r[0] for r in runs),
                         'cpu_ms_per_period': [r[3] for r in runs]}
