@@ -123,3 +123,29 @@ def test_the_loop_nodes_declare_record_file_read_only():
         spec = {s.name: s for s in specs}[names.RECORD_FILE_PARAM]
         assert spec.read_only and spec.default == ''
     assert os.path.basename(RECORD_FILE.name) == names.RECORD_FILE_PARAM
+
+
+def test_a_message_is_wanted_by_a_tap_or_a_matched_subscription(ros_context, tmp_path):
+    import time
+    from rclpy.executors import SingleThreadedExecutor
+    from robot_control_py.tap import wanted
+    node = TapNode(ros_context, str(tmp_path / 'w.mcap'))
+    try:
+        assert wanted(node.states)                   # the tap writes every message
+        assert not wanted(node.plain)                # nobody would receive it
+        got = []
+        node.create_subscription(JointState, '/untapped', got.append, 10)
+        ex = SingleThreadedExecutor(context=ros_context)
+        ex.add_node(node)
+        deadline = time.monotonic() + 10.0
+        while not wanted(node.plain) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert wanted(node.plain)
+        node.plain.publish(joint_state(1))
+        while not got and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert len(got) == 1                         # matched: it is delivered
+        ex.remove_node(node)
+        ex.shutdown()
+    finally:
+        node.destroy_node()

@@ -34,6 +34,13 @@ def type_name(msg_type):
     return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
 
 
+def wanted(publisher):
+    """Is a message for ``publisher`` wanted: a tap writes it, or a subscription is matched?
+    DDS delivers a message to the matched subscriptions only, so one that nobody is matched
+    to need not be built (the per-period ControllerState and wrench: 15 and 8 us)."""
+    return isinstance(publisher, TappedPublisher) or publisher.get_subscription_count() > 0
+
+
 class PublisherTap:
     """The tap file of one node; thread-safe (the sim publishes from its loop thread).
 

@@ -40,7 +40,7 @@ from robot_control_py.model import robot_names
 from robot_control_py.params import Bool, Float, FloatArray, Int, ParameterTable, String
 from robot_control_py.ros_env import run
 from robot_control_py.serialized import JointCommandReader, JointStateBytes, WrenchBytes
-from robot_control_py.tap import RECORD_FILE
+from robot_control_py.tap import RECORD_FILE, wanted
 from robot_interfaces_msgs.msg import JointCommand, SimStatus
 from robot_interfaces_msgs.srv import ApplyWrench, ResetSim, SwitchController
 from robot_sim_py.sim_core import SimCore, SimDiverged
@@ -951,7 +951,8 @@ class SimNode(LoopNode):
         # The state first: it is what every controller answers (a force controller in
         # lockstep also waits for the wrench of the state's stamp, published right after).
         self._js_pub.publish(self._js_bytes(ns, s))
-        self._wrench_pub.publish(self._wrench_bytes(ns, self.core.wrench()))
+        if wanted(self._wrench_pub):     # (a force controller, a tap, a recorder)
+            self._wrench_pub.publish(self._wrench_bytes(ns, self.core.wrench()))
         self._robot_state.update(ns, s.q)
         if self._publish_clock and self._periods % self._clock_divider == 0:
             set_stamp(self._clock_msg.clock, ns)

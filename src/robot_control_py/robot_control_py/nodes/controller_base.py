@@ -33,6 +33,7 @@ from robot_control_py.nodes.controller_specs import describe_law, rate_bounded
 from robot_control_py.nodes.loop_inputs import LoopInputs
 from robot_control_py.nodes.switching import ActivationClient
 from robot_control_py.params import ParameterTable, with_default
+from robot_control_py.tap import wanted
 from robot_interfaces_msgs.msg import ControllerState, JointCommand, SimStatus
 from robot_interfaces_msgs.srv import SwitchController
 
@@ -458,7 +459,7 @@ class ControllerNode(LoopNode):
             self._cmd_pub.publish(self._cmd_bytes(ns, self._command_mode, out.command))
             self._answered += 1
             self._cycle_times.add(time.perf_counter() - t0)
-            if self.cycle.cycles % self._divider == 0:
+            if self.cycle.cycles % self._divider == 0 and wanted(self._state_pub):
                 self._publish_state(ns, out)
 
     def _publish_state(self, stamp_ns, out):
