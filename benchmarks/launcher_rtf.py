@@ -189,11 +189,13 @@ def markdown(section, title, machine_line=()):
     lines = ['', f'## {title}', '',
              f'`scripts/launch.py --scenario S --lockstep --duration '
              f'{section["duration_s"]:g}` with every node (sim, generator, all five '
-             'controllers; the recorder in the launcher), as separate processes and with '
-             '`--one-process`. Real-time factor: sim seconds over wall seconds of the '
-             'recorded /joint_states, from 0.2 s into the scenario to its end (start-up and '
-             'the hand-over excluded); the median of the runs (sim and wall s of that run). '
-             'Targets (joint_step): 1.0 in separate processes, 2.0 in one process.']
+             'controllers; each writes the loop topics it publishes to its tap, the '
+             "launcher's recorder takes the rest), as separate processes and with "
+             '`--one-process`. Real-time factor: sim seconds over wall seconds (publish '
+             'times) of the recorded /joint_states, from 0.2 s into the scenario to its '
+             'end (start-up and the hand-over excluded); the median of the runs (sim and '
+             'wall s of that run). Targets (joint_step): 1.0 in separate processes, 2.0 '
+             'in one process.']
     lines += list(machine_line) + ['']
     lines.append(markdown_table(
         ['scenario', 'mode', 'real-time factor', 'runs', 'sim s', 'wall s'],

@@ -1,16 +1,17 @@
 """Section 7: recording completeness of full launcher runs (issue 15).
 
 ``scripts/launch.py`` runs the joint_step scenario (sim, trajectory generator and one
-controller, each its own process; the recorder in the launcher), once in real time and once
-in lockstep. From the run folder, independently of what the launcher reports:
+controller, each its own process, writing the loop topics they publish to their taps; the
+launcher's recorder takes the rest), once in real time and once in lockstep. From the run
+folder, independently of what the launcher reports:
 
 * /joint_states: the states of the scenario window (``results.json`` t_start .. t_end)
   recorded against the period grid (the sim publishes one state per period and its clock
   advances only with a published state), and the largest gap between recorded states;
 * every other loop topic (wrench, /clock, references, the controller's commands and
   ControllerState, /sim/status): recorded against the span of the publisher's sequence
-  numbers (``run.json`` ``sequence``, taken by the recorder from DDS), and the largest gap
-  between their stamps (read from the CDR bytes, nothing is deserialised).
+  numbers (``run.json`` ``sequence``: from DDS, or the taps' own numbering), and the
+  largest gap between their stamps (read from the CDR bytes, nothing is deserialised).
 
 Target: every loop message recorded (100.0 % on every loop topic) in both modes.
 """
