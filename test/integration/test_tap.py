@@ -3,7 +3,6 @@ its own, and ``recording.merge_taps`` puts every message into the recording and 
 with what may be missing said."""
 
 import os
-import shutil
 import warnings
 
 import pytest
@@ -83,11 +82,14 @@ def test_a_tap_that_was_not_closed_gives_what_it_holds_and_says_so(ros_context, 
     node = LoopNode('tap_kill', context=ros_context)
     try:
         pub = tap.wrap(node.create_publisher(JointState, names.JOINT_STATES, 10))
-        for k in range(20000):              # several MCAP chunks
+        for k in range(20000):
             pub.publish(serialize_message(joint_state(k)))
         tap._file.flush()
-        # what a killed node leaves: the chunks written so far, no summary, no counts
-        shutil.copy(tap.path, tmp_path / 'killed.mcap')
+        # what a killed node leaves: its buffer not written, a record cut in the middle,
+        # no counts, no footer
+        with open(tap.path, 'rb') as f:
+            data = f.read()
+        (tmp_path / 'killed.mcap').write_bytes(data[:len(data) // 2 + 7])
     finally:
         tap.close()
         node.destroy_node()

@@ -7,12 +7,14 @@ tap, the publisher itself appends each message's bytes, as published, to an MCAP
 nodes have exited (``recording.merge_taps``). Nothing is lost on the way: the file holds
 every publish, numbered from 0 in the order of the publishes.
 
-A tap file is a plain MCAP file (profile ``ros2``, no compression). Its schemas carry
-only the type names: ``merge_taps`` writes the full definitions. Its ``tap`` metadata
+A tap file is a plain MCAP file (profile ``ros2``, no compression, no chunks, no summary:
+read it from the start, ``mcap.stream_reader.StreamReader``). Its schemas carry only the
+type names: ``merge_taps`` writes the full definitions. Its ``tap`` metadata
 record, written on close, gives the count of each topic: a file without one was not
 closed (the node was killed) and may lack its last messages.
 """
 
+import struct
 import threading
 import time
 
@@ -27,6 +29,15 @@ RECORD_FILE = String(
     read_only=True)
 #: Metadata record of a closed tap: topic -> messages written.
 TAP_METADATA = 'tap'
+#: File buffer, bytes (about a second of the sim's messages): what a killed node loses.
+BUFFER = 1 << 19
+#: The MCAP file magic, at both ends of the file.
+MAGIC = b'\x89MCAP0\r\n'
+# An MCAP Message record: opcode, record length, then channel id, sequence, log time,
+# publish time and the data (the MCAP specification, "Message").
+_MESSAGE = struct.Struct('<BQHIQQ')
+_OPCODE_MESSAGE = 0x05
+_MESSAGE_FIELDS = 2 + 4 + 8 + 8
 
 
 def type_name(msg_type):
@@ -44,10 +55,18 @@ def wanted(publisher):
 class PublisherTap:
     """The tap file of one node; thread-safe (the sim publishes from its loop thread).
 
+    The records are written here (``mcap.records``), each message as one ``struct`` pack:
+    about 2 us a message against 5 for ``mcap.writer.Writer.add_message``.
+
     Parameters
     ----------
     path : str
         MCAP file to create.
+
+    Raises
+    ------
+    ValueError
+        If the file cannot be created (with the reason).
 
     Attributes
     ----------
@@ -56,28 +75,39 @@ class PublisherTap:
     """
 
     def __init__(self, path):
-        from mcap.writer import CompressionType, Writer
+        from mcap.records import Header
         self.path = path
         try:
-            self._file = open(path, 'wb')
+            self._file = open(path, 'wb', buffering=BUFFER)
         except OSError as err:
             raise ValueError(f'{names.RECORD_FILE_PARAM} {path!r}: {err.strerror}') from None
-        self._writer = Writer(self._file, compression=CompressionType.NONE)
-        self._writer.start(profile='ros2', library='robot_control_py.tap')
+        self._file.write(MAGIC)
+        self._record(Header(profile='ros2', library='robot_control_py.tap'))
         self._schemas, self._channels = {}, {}
         self.counts = {}
         self._lock = threading.Lock()
         self.closed = False
 
+    def _record(self, record):
+        from mcap.data_stream import RecordBuilder
+        builder = RecordBuilder()
+        record.write(builder)
+        self._file.write(builder.end())
+
     def wrap(self, publisher):
         """A publisher that also writes what it publishes here (:class:`TappedPublisher`)."""
+        from mcap.records import Channel, Schema
         topic, name = publisher.topic_name, type_name(publisher.msg_type)
         with self._lock:
             if topic not in self._channels:
                 if name not in self._schemas:
-                    self._schemas[name] = self._writer.register_schema(name, 'ros2msg', b'')
-                self._channels[topic] = self._writer.register_channel(
-                    topic, 'cdr', self._schemas[name])
+                    self._schemas[name] = len(self._schemas) + 1
+                    self._record(Schema(id=self._schemas[name], name=name, encoding='ros2msg',
+                                        data=b''))
+                self._channels[topic] = len(self._channels) + 1
+                self._record(Channel(id=self._channels[topic], topic=topic,
+                                     message_encoding='cdr', schema_id=self._schemas[name],
+                                     metadata={}))
                 self.counts[topic] = 0
         return TappedPublisher(publisher, self, self._channels[topic])
 
@@ -88,18 +118,23 @@ class PublisherTap:
             if self.closed:
                 return
             seq = self.counts[topic]
-            self._writer.add_message(channel, log_time=now, data=data, publish_time=now,
-                                     sequence=seq)
+            self._file.write(_MESSAGE.pack(_OPCODE_MESSAGE, _MESSAGE_FIELDS + len(data),
+                                           channel, seq, now, now))
+            self._file.write(data)
             self.counts[topic] = seq + 1
 
     def close(self):
-        """Write the counts and finish the file; later writes are ignored."""
+        """Write the counts and the end of the file (no summary); later writes are ignored."""
+        from mcap.records import DataEnd, Footer, Metadata
         with self._lock:
             if self.closed:
                 return
             self.closed = True
-            self._writer.add_metadata(TAP_METADATA, {k: str(v) for k, v in self.counts.items()})
-            self._writer.finish()
+            self._record(Metadata(name=TAP_METADATA,
+                                  metadata={k: str(v) for k, v in self.counts.items()}))
+            self._record(DataEnd(data_section_crc=0))
+            self._record(Footer(summary_start=0, summary_offset_start=0, summary_crc=0))
+            self._file.write(MAGIC)
             self._file.close()
 
 
