@@ -27,13 +27,13 @@ class LoopNode(Node):
         if event_callbacks is None:
             event_callbacks = PublisherEventCallbacks(use_default_callbacks=False)
         pub = super().create_publisher(*args, event_callbacks=event_callbacks, **kwargs)
-        if tap and self.has_parameter(RECORD_FILE.name):
-            path = self.get_parameter(RECORD_FILE.name).value
-            if path and self._tap is None:
-                self._tap = PublisherTap(path)
-            if path:
-                return self._tap.wrap(pub)
-        return pub
+        path = (self.get_parameter(RECORD_FILE.name).value
+                if tap and self.has_parameter(RECORD_FILE.name) else '')
+        if not path:
+            return pub
+        if self._tap is None:
+            self._tap = PublisherTap(path)
+        return self._tap.wrap(pub)
 
     def create_subscription(self, *args, event_callbacks=None, **kwargs):
         if event_callbacks is None:

@@ -1104,19 +1104,18 @@ def merge_taps(paths, recording=None, log=None):
         if not os.path.exists(path):
             problems.append(f'no tap file {name} (its node did not start recording)')
             continue
-        schemas, channels, read, closed = {}, {}, {}, None
+        schemas, channels, closed = {}, {}, None
         try:
             with open(path, 'rb') as f:
                 for rec in StreamReader(f).records:
                     if isinstance(rec, Message):
                         topic, cls, keep, stamped = channels[rec.channel_id]
                         sequence[topic].add(rec.sequence + 1)
-                        read[topic] += 1
                         if recording is not None:
                             recording.write(topic, rec.data, rec.log_time, rec.publish_time)
                         if keep:     # the stamp is sim time, 0 included
-                            log.add_raw(topic, rec.data, cls, when=cdr_stamp(rec.data)
-                                        if stamped else None)
+                            t = cdr_stamp(rec.data) if stamped else None
+                            log.add_raw(topic, rec.data, cls, stamp=t, when=t)
                     elif isinstance(rec, Schema):
                         schemas[rec.id] = rec.name
                     elif isinstance(rec, Channel):
@@ -1130,7 +1129,6 @@ def merge_taps(paths, recording=None, log=None):
                                             log is not None and log.keeps(rec.topic),
                                             starts_with_stamp(cls))
                         sequence.setdefault(rec.topic, SequenceTrack())
-                        read.setdefault(rec.topic, 0)
                     elif isinstance(rec, Metadata) and rec.name == TAP_METADATA:
                         closed = {k: int(v) for k, v in rec.metadata.items()}
         except (McapError, EOFError, KeyError, ValueError) as err:
@@ -1139,8 +1137,9 @@ def merge_taps(paths, recording=None, log=None):
             problems.append(f'tap file {name} was not closed (its node did not exit '
                             'cleanly): its last messages may be missing')
         else:
-            problems += [f'tap file {name}: {read.get(t, 0)} of {n} {t} read'
-                         for t, n in closed.items() if read.get(t, 0) != n]
+            read = {t: sequence[t].count if t in sequence else 0 for t in closed}
+            problems += [f'tap file {name}: {read[t]} of {n} {t} read'
+                         for t, n in closed.items() if read[t] != n]
     return sequence, problems
 
 

@@ -3,7 +3,7 @@
 A recorder in another process is one more DDS reader of every loop topic; each such reader
 costs the loop about 30 % in lockstep (docs/benchmarks.md, "Issue 15, sixth pass"). With a
 tap, the publisher itself appends each message's bytes, as published, to an MCAP file
-(about 4 us a message), and the launcher merges the taps into recording.mcap when the
+(1-2 us a message), and the launcher merges the taps into recording.mcap when the
 nodes have exited (``recording.merge_taps``). Nothing is lost on the way: the file holds
 every publish, numbered from 0 in the order of the publishes.
 
