@@ -5,7 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robot_control_py.cycle import ControlCycle, HANDOVER_AGE, RATE_WINDOW, ReferenceSync
+from robot_control_py.cycle import (AHEAD_SPAN, ControlCycle, HANDOVER_AGE, RATE_WINDOW,
+                                    ReferenceSync)
 from robot_control_py.laws.base import (ControlLaw, JointReference, RobotState, SensorWrench,
                                         TaskReference)
 from robot_control_py.laws.force import HybridMotionForce
@@ -194,6 +195,34 @@ def test_a_reference_stamped_ahead_waits_for_the_state_of_its_stamp(panda, dyn):
     plain.step(state(panda, 0.0))
     plain.offer(refs[2], 2e-3)
     np.testing.assert_allclose(plain.step(state(panda, 1e-3)).reference, refs[2].q)
+
+
+def test_a_set_point_published_again_changes_nothing(panda, dyn):
+    """Lockstep: the generator paced by /clock publishes its window ahead again when a new
+    controller becomes active; the active one keeps what it has (no step back in time)."""
+    cyc = ControlCycle(pd(dyn), panda)
+    cyc.ahead = AHEAD_SPAN
+    cyc.activate()
+    cyc.step(state(panda, 0.0))
+    refs = {k: JointReference.hold(panda.home + 0.01 * k) for k in range(1, 60)}
+    for k in range(1, 51):                          # a 0.1 s burst ahead, 2 ms apart
+        assert cyc.offer(refs[k], 2e-3 * k) == 'reference'
+    used = [cyc.step(state(panda, 1e-3 * j)).reference for j in range(1, 8)]
+    for k in range(2, 51):                          # published again from 4 ms on
+        assert cyc.offer(JointReference.hold(panda.home - 1.0), 2e-3 * k) == (
+            'reference' if k == 50 else 'old')
+    used += [cyc.step(state(panda, 1e-3 * j)).reference for j in range(8, 12)]
+    for got, j in zip(used, range(1, 12)):
+        np.testing.assert_allclose(got, refs[j // 2].q if j >= 2 else panda.home)
+    # The same stamp again (the newest) is taken, and waits for its state as before.
+    np.testing.assert_allclose(cyc.step(state(panda, 0.1)).reference, panda.home - 1.0)
+    # After a reset every stamp counts again.
+    cyc.forget_references()
+    assert cyc.offer(refs[3], 6e-3) == 'reference'
+    # Without ``ahead`` (real time) nothing is dropped.
+    plain = ControlCycle(pd(dyn), panda)
+    plain.offer(refs[5], 0.5)
+    assert plain.offer(refs[4], 0.4) == 'reference'
 
 
 def test_references_waiting_for_their_state_are_dropped_by_a_reset_or_once_old(panda, dyn):

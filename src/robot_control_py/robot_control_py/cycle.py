@@ -20,6 +20,8 @@ runs one cycle and returns the command:
   > 0 (lockstep, where the generator publishes each set-point one period ahead) a reference
   stamped after the latest state, by at most ``ahead``, waits for the first state of its
   stamp (``AHEAD_TOLERANCE``); one stamped further ahead is taken at once, as without it.
+  There a reference stamped before the last one offered to the same use (a set-point
+  published again for a controller that subscribed late) changes nothing.
 * Zero-order hold: with ``control_rate`` > 0 the law runs at that rate in state time and
   the last command is repeated for the states in between.
 * Wrench fallback: a law that needs the measured wrench (``law.uses_wrench``) is not run
@@ -55,7 +57,10 @@ _NO_WRENCH = np.zeros(6)
 #: A reference stamped at most this much after a state (s) is that state's.
 AHEAD_TOLERANCE = 1e-6
 #: References waiting for their state, at most (the earliest go first).
-AHEAD_MAX = 16
+AHEAD_MAX = 512
+#: Lockstep (``reference_sync_period``): a reference stamped at most this long after the
+#: latest state waits for its state, s (the generator publishes up to 0.2 s ahead).
+AHEAD_SPAN = 0.25
 
 
 @dataclass
@@ -188,6 +193,7 @@ class ControlCycle:
         self._posture_pending = None
         self.ahead = 0.0
         self._ahead = []                # (stamp, reference) waiting for their state, in order
+        self._offered = {}              # use -> stamp of the latest reference offered (ahead)
         self._wrench = None
         self._wrench_t = None
         self._t_start = None
@@ -233,13 +239,19 @@ class ControlCycle:
 
         Returns
         -------
-        {'reference', 'posture', 'ignored'}
+        {'reference', 'posture', 'ignored', 'old'}
             'reference' if it is of the law's kind, 'posture' for a ``JointReference`` to a
-            task law, 'ignored' otherwise (a ``TaskReference`` to a joint law).
+            task law, 'ignored' otherwise (a ``TaskReference`` to a joint law); 'old' (with
+            ``ahead``): stamped before the last one offered to that use, dropped.
         """
         what = self._route(reference)
         if what == 'ignored':
             return what
+        if self.ahead > 0.0 and stamp is not None and stamp > 0.0:
+            last = self._offered.get(what)
+            if last is not None and stamp < last - AHEAD_TOLERANCE:
+                return 'old'
+            self._offered[what] = stamp
         t = self.t_state
         if (stamp is not None and t is not None and self.ahead > 0.0
                 and t + AHEAD_TOLERANCE < stamp <= t + self.ahead):
@@ -279,6 +291,7 @@ class ControlCycle:
         self._pending = self._pending_t = None
         self._posture_pending = None
         self._ahead = []
+        self._offered = {}
 
     def set_wrench(self, wrench, t):
         """Store the latest measured wrench (ndarray world-aligned, or SensorWrench) of ``t``."""

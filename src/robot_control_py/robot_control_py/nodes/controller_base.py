@@ -26,7 +26,7 @@ from robot_control_py import conversions, health, names, serialized
 from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import JointIndex, stamp_seconds
 from robot_control_py.controller_model import ControllerModel
-from robot_control_py.cycle import ControlCycle, ReferenceSync
+from robot_control_py.cycle import AHEAD_SPAN, ControlCycle, ReferenceSync
 from robot_control_py.diagnostics import DiagnosticsPublisher
 from robot_control_py.nodes import controller_specs
 from robot_control_py.nodes.controller_specs import describe_law, rate_bounded
@@ -41,8 +41,6 @@ from robot_interfaces_msgs.srv import SwitchController
 HOUSEKEEPING_PERIOD = 0.1
 #: Inactive nodes publish ~/controller_state every this many housekeeping ticks (2 Hz).
 INACTIVE_STATE_TICKS = 5
-#: Lockstep: a reference stamped up to this many sync periods ahead waits for its state.
-AHEAD_PERIODS = 3
 
 
 class ControllerNode(LoopNode):
@@ -335,7 +333,7 @@ class ControllerNode(LoopNode):
         self.limits = conversions.ReferenceLimits.from_robot(
             self.model.robot, get('max_reference_acceleration'), get('max_reference_speed'))
         self.sync.period = float(get('reference_sync_period'))
-        self.cycle.ahead = AHEAD_PERIODS * self.sync.period
+        self.cycle.ahead = AHEAD_SPAN if self.sync.period > 0.0 else 0.0
         self.cycle.control_rate = float(get('control_rate'))
         self.cycle.reference_timeout = float(get('reference_timeout'))
         if 'wrench_timeout' in self.params.specs:

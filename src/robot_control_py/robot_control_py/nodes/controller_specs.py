@@ -96,9 +96,10 @@ def _loop_specs():
               'answer a state only once a reference stamped later than (state stamp - '
               "this period) has arrived, so set-points are never late; the generator's "
               '1/rate, s. Only for the states its stream covers (/trajectory_generator/'
-              'stream: not once it has yielded). A reference stamped up to 3 periods after '
-              'the latest state (the generator publishes one period ahead) is used from '
-              'the state of its stamp on. 0 = off. The launcher sets it in lockstep.'),
+              'stream: not once it has yielded). A reference stamped up to 0.25 s after '
+              'the latest state (the generator publishes ahead) is used from the state of '
+              'its stamp on, and one stamped before the last one taken changes nothing. '
+              '0 = off. The launcher sets it in lockstep.'),
         Float('activation_timeout', 5.0, 0.1, 60.0,
               'How long to wait for the sim to confirm an activation, s (wall clock); '
               'after that active is set back to false.'),

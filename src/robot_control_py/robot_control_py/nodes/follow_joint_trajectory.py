@@ -266,6 +266,11 @@ class FollowJointTrajectoryServer:
         if t_now is None or node.measured is None:
             raise GoalRefused(INVALID_GOAL, f'no valid {names.JOINT_STATES} message yet (or no '
                               'clock): the start state is unknown')
+        if getattr(node, 'clock_paced', False):     # (lockstep, no client seen before)
+            node._subscribe_states()
+            raise GoalRefused(INVALID_GOAL, f'the generator paces its set-points by '
+                              f'{names.CLOCK} and is subscribing to {names.JOINT_STATES} '
+                              'again for the measured state: send the goal again')
         p = node.params.values()
         defaults = default_tolerances(self.n, p['constraints.trajectory'], p['constraints.goal'],
                                       p['constraints.stopped_velocity_tolerance'],

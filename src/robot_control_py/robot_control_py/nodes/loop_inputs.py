@@ -25,6 +25,9 @@ from robot_interfaces_msgs.msg import ReferenceStream, TaskReference as TaskRefe
 
 #: s (wall clock) the activation waits for a first state before it asks the sim anyway.
 STATE_WAIT = 0.1
+#: History of the reference subscriptions: in lockstep the generator publishes its set-points
+#: up to 0.2 s ahead in bursts (about 50 at 500 Hz).
+REFERENCE_DEPTH = 256
 
 
 class LoopInputs:
@@ -133,11 +136,11 @@ class LoopInputs:
         # reads them (``node.states``, serialized.JointStateReader), and the joint
         # references (``node.joint_references``, serialized.JointTrajectoryReader).
         subs = [sub(JointState, names.JOINT_STATES, self._on_state, 1, raw=True),
-                sub(JointTrajectory, names.JOINT_REFERENCE, node._on_joint_reference, 10,
-                    raw=True)]
+                sub(JointTrajectory, names.JOINT_REFERENCE, node._on_joint_reference,
+                    REFERENCE_DEPTH, raw=True)]
         if node.REFERENCE == 'task':
             subs.append(sub(TaskReferenceMsg, names.TASK_REFERENCE, node._on_task_reference,
-                            10))
+                            REFERENCE_DEPTH))
         if node.USES_WRENCH:
             subs.append(sub(WrenchStamped, names.WRENCH, node._on_wrench, 10))
         self._subs = subs

@@ -11,8 +11,9 @@ the stamps of the stream's first and last set-points, so that a controller that 
 set-point of each state in lockstep (``reference_sync_period``) waits only while one comes.
 
 In ``sync_to_states`` mode (``SyncSchedule``) each set-point goes out one set-point period
-ahead of its state, so that no state waits for the generator's answer; the controllers apply
-a set-point stamped ahead at the state of its stamp. The sim may publish the same state again
+ahead of its state (paced by /clock: up to 0.1 s ahead, ``sync_pacing``), so that no state
+waits for the generator's answer; the controllers apply a set-point stamped ahead at the
+state of its stamp. The sim may publish the same state again
 (lockstep: nobody answered it, or a controller was just activated and subscribes only then);
 the generator then publishes its last two set-points again (``repeat``), since a controller
 that subscribed late may be waiting for them.
@@ -27,6 +28,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from robot_control_py import names
 from robot_control_py.conversions import set_stamp
 from robot_interfaces_msgs.msg import ReferenceStream
+
+#: Set-points kept for ``again`` (0.5 s at 500 Hz; more than the clock pacing's lead).
+SENT_KEPT = 256
 
 
 class SetPointStream:
@@ -57,7 +61,9 @@ class SetPointStream:
         self.streaming = False
         self._until = math.inf          # node time after which it yields
         self._first = self._last = 0.0  # stamps of the stream's first and last set-points, s
-        self._sent = collections.deque(maxlen=2)    # (publisher, message) pairs of the last two
+        # (stamp ns, (publisher, message) pairs) of the latest set-points (clock pacing: the
+        # lead window)
+        self._sent = collections.deque(maxlen=SENT_KEPT)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._pub = node.create_publisher(ReferenceStream, names.TRAJECTORY_STREAM, latched)
 
@@ -79,17 +85,31 @@ class SetPointStream:
         self._last = stamp_s
         return True
 
-    def sent(self, *pairs):
-        """The set-point messages just published, as ``(publisher, message)`` pairs."""
-        self._sent.append(pairs)
+    def sent(self, stamp_ns, *pairs):
+        """The set-point messages of stamp ``stamp_ns`` (int) just published, as
+        ``(publisher, message)`` pairs."""
+        self._sent.append((stamp_ns, pairs))
 
     def repeat(self):
         """Publish the last two set-points' messages again (a repeated state, sync_to_states:
         the state's own set-point and the one ahead)."""
         if self.streaming:
-            for pairs in self._sent:
-                for pub, msg in pairs:
-                    pub.publish(msg)
+            self._publish_again(list(self._sent)[-2:])
+
+    def again(self, since_ns):
+        """Publish the set-points stamped ``since_ns`` or later again, oldest first (clock
+        pacing: a controller that subscribed late needs the window ahead); return how many."""
+        if not self.streaming:
+            return 0
+        window = [item for item in self._sent if item[0] >= since_ns]
+        self._publish_again(window)
+        return len(window)
+
+    @staticmethod
+    def _publish_again(items):
+        for _, pairs in items:
+            for pub, msg in pairs:
+                pub.publish(msg)
 
     def _say(self):
         msg = ReferenceStream(streaming=self.streaming, first=self._first,
@@ -112,8 +132,10 @@ class SyncSchedule:
     the first. Each due state must have a set-point of its own stamp; while the states come
     on a regular grid (the same gap twice: a lockstep sim's period), the set-point of the
     next due state is published at the due state before it, stamped with that state's
-    stamp, so the state does not wait for the generator. A state off the grid gets its own
-    set-point at once, as without the lead.
+    stamp, so the state does not wait for the generator. The leads keep to one grid,
+    ``base_ns + k step_ns`` from the first regular due state (``grid``), whatever the
+    rounding of the later stamps, so that clock pacing (``sync_pacing``) can continue it; a
+    state off the grid gets its own set-point at once, as without the lead.
 
     Parameters
     ----------
@@ -127,6 +149,8 @@ class SyncSchedule:
         Stamp of the last due state, ns.
     lead_ns : int or None
         Stamp of the set-point published ahead (not yet due), ns.
+    base_ns, step_ns : int or None
+        The grid of the leads, ns.
     """
 
     def __init__(self, tolerance):
@@ -136,8 +160,33 @@ class SyncSchedule:
     def forget(self):
         """Start afresh: the next state is due (nothing was published for it)."""
         self.due_ns = self.lead_ns = None
+        self.base_ns = self.step_ns = self._multiple = None
         self._prev_ns = self._gap = None
         self._regular = False
+        self._resume_ns = None
+
+    @property
+    def grid(self):
+        """``(base_ns, step_ns)`` of the set-point grid while the states are regular, or
+        None: the leads are stamped ``base_ns + k step_ns``."""
+        if self.base_ns is None or not self._regular:
+            return None
+        return self.base_ns, self.step_ns
+
+    def grid_for(self, period_ns):
+        """``grid`` if its step is the one of ``period_ns`` (1e9 / rate), else None."""
+        grid = self.grid
+        if grid is None or math.ceil((period_ns - self.tolerance) / self._gap) != \
+                self._multiple:
+            return None
+        return grid
+
+    def resume(self, lead_ns):
+        """The set-points up to ``lead_ns`` (on the grid) went out without the states (clock
+        pacing): the states before it call for nothing, and the state of ``lead_ns`` is due
+        with its set-point published."""
+        self._resume_ns = int(lead_ns)
+        self._prev_ns = None            # the gap to the next state is not one
 
     def at_state(self, ns, period_ns, restart=False):
         """A new state stamped ``ns``; ``period_ns`` = 1e9 / rate.
@@ -160,9 +209,19 @@ class SyncSchedule:
         tol = self.tolerance
         if ns != self._prev_ns:         # a new state, not the latest one again (restart)
             gap = None if self._prev_ns is None else ns - self._prev_ns
-            self._regular = (gap is not None and gap > tol and self._gap is not None
-                             and abs(gap - self._gap) <= tol)
+            regular = (gap is not None and gap > tol and self._gap is not None
+                       and abs(gap - self._gap) <= tol)
+            if self._resume_ns is not None and self._prev_ns is None:
+                regular, gap = True, self._gap      # the grid of before the clock pacing
+            self._regular = regular
             self._prev_ns, self._gap = ns, gap
+            if not regular:
+                self.base_ns = None
+        if self._resume_ns is not None:
+            if ns < self._resume_ns - tol and not restart:
+                return False, False, None   # its set-point went out with the clock
+            self.due_ns = self._resume_ns - self.step_ns
+            self.lead_ns, self._resume_ns = self._resume_ns, None
         lead = self.lead_ns
         if restart and lead is not None and lead > ns + tol:
             return True, True, lead     # between due states: this one and the lead again
@@ -173,7 +232,16 @@ class SyncSchedule:
         own = restart or lead is None or abs(ns - lead) > tol
         self.due_ns, self.lead_ns = ns, None
         if self._regular:
-            self.lead_ns = ns + self._gap * math.ceil((period_ns - tol) / self._gap)
+            multiple = math.ceil((period_ns - tol) / self._gap)
+            if self.base_ns is None or multiple != self._multiple or restart:
+                # A gap of whole microseconds but for the stamps' rounding is one exactly.
+                gap = round(self._gap, -3)
+                gap = gap if abs(gap - self._gap) <= 10 else self._gap
+                self.base_ns, self.step_ns, self._multiple = ns, gap * multiple, multiple
+            step = self.step_ns
+            # On the grid (not ns + step): the stamps do not drift with the states' rounding,
+            # so the clock pacing continues them exactly.
+            self.lead_ns = self.base_ns + (round((ns - self.base_ns) / step) + 1) * step
         return True, own, self.lead_ns
 
 

@@ -4,9 +4,10 @@ Plans with the pure library :mod:`robot_control_py.trajectory` and streams one s
 per period of its ``rate`` timer: ``/joint_reference`` while a joint trajectory runs,
 ``/task_reference`` while a task trajectory runs (and during joint trajectories as the forward
 kinematics of the joint set-point, seed 002 / Modern Robotics 11.3), and
-``~/progress``. With ``sync_to_states`` (a lockstep sim) the /joint_states callback publishes
-instead, sampled at and stamped with the state stamps, each one period ahead of its state
-while the states come on a regular grid (``setpoint_stream.SyncSchedule``). A clock that
+``~/progress``. With ``sync_to_states`` (a lockstep sim) the set-points are sampled at and
+stamped with the state stamps, each one period ahead of its state while the states come on a
+regular grid, and paced by the states or, while nothing needs the measured state, by /clock
+up to 0.1 s ahead (:mod:`.sync_pacing`). A clock that
 jumps back or a sim reset drops the goal and holds the measured (reset) state. Goals
 (:mod:`.generator_goals`): the ``~/joint_goal`` topic, the JointGoal, PoseGoal and
 LoadScenario services, the ``scenario`` parameter and the FollowJointTrajectory action
@@ -19,11 +20,8 @@ next goal (:mod:`.setpoint_stream`). docs/trajectory.md has the whole story.
 import functools
 import math
 
-from builtin_interfaces.msg import Time
 import numpy as np
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
@@ -33,7 +31,7 @@ from robot_interfaces_msgs.srv import JointGoal, LoadScenario, PoseGoal
 from robot_control_py import names
 from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import (JointIndex, ReferenceLimits,
-                                          SimResets, seconds_to_nanoseconds, set_stamp,
+                                          SimResets, seconds_to_nanoseconds,
                                           stamp_nanoseconds, stamp_seconds)
 from robot_control_py.laws.base import JointReference, RobotState
 from robot_control_py.model import Dynamics, load_robot
@@ -42,6 +40,7 @@ from robot_control_py.nodes.generator_goals import GoalEntryPoints
 from robot_control_py.nodes.generator_specs import SPECS
 from robot_control_py.nodes.setpoint_stream import (SetPointStream, stream_problem,
                                                     SyncSchedule)
+from robot_control_py.nodes.sync_pacing import SYNC_TOLERANCE_NS, SyncPacing
 from robot_control_py.params import ParameterTable
 from robot_control_py.ros_env import run
 from robot_control_py.serialized import (JointStateReader, JointTrajectoryBytes,
@@ -53,14 +52,11 @@ from robot_control_py.trajectory.validation import TrajectoryError
 
 #: Progress is published about this often, s of node time.
 PROGRESS_PERIOD = 0.1
-#: sync_to_states: a state this much short of ``1 / rate`` after the last published
-#: set-point still counts as a full period (rounding of ``1e9 / rate``), ns.
-SYNC_TOLERANCE_NS = 1000
 #: /joint_states stamps this far from the node clock (without use_sim_time) get a warning, s.
 CLOCK_MISMATCH = 10.0
 
 
-class TrajectoryGenerator(GoalEntryPoints, LoopNode):
+class TrajectoryGenerator(GoalEntryPoints, SyncPacing, LoopNode):
     """Streams joint and task set-points; see the module docstring.
 
     Parameters
@@ -144,9 +140,7 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
                                      self._p['yield_after'])
         # Bytes (serialized.JointStateReader): a state is read without building the message.
         self._states = JointStateReader(self.index, strict=False)
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_states,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
-                                 raw=True)
+        self._init_pacing()             # /joint_states, and /clock with sync_to_states
         self.create_subscription(JointTrajectory, names.JOINT_GOAL_TOPIC, self._on_goal_topic, 10)
         self.create_service(JointGoal, names.SRV_JOINT_GOAL, self._on_joint_goal)
         self.create_service(PoseGoal, names.SRV_POSE_GOAL, self._on_pose_goal)
@@ -248,46 +242,17 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
 
     def _on_sim_status(self, msg):
         """A new ``resets`` count of the sim: drop the goal, hold the reset state."""
+        self._on_activation(msg.activation)
         reset = self._resets.update(msg)
         if reset is None:
             return
         self._reset_ns = seconds_to_nanoseconds(reset)
-        if self._sync and self._state_time is not None and \
+        if self.clock_paced:
+            self._clock_back()          # the reset state is still to come
+        elif self._sync and self._state_time is not None and \
                 self._state_ns >= self._reset_ns:
             # The reset state came first (and got the old goal's set-point): correct it now.
             self._on_state_stamp(self._state_ns, restart=True)
-
-    def _on_state_stamp(self, ns, restart=False):
-        """sync_to_states: publish the set-points the state stamped ``ns`` (int) calls for
-        (``SyncSchedule``); ``restart``: again for the latest state (its goal changed)."""
-        if (not restart and self._state_time is not None
-                and ns == stamp_nanoseconds(self._state_time[1])):
-            self.stream.repeat()        # the sim said the state again: a late subscriber
-            return
-        t = (ns - self._origin_ns) * 1e-9
-        stamp = Time()
-        set_stamp(stamp, ns)
-        self._state_time = (t, stamp)
-        # A sim reset's state (or a stamp that goes back) is due with its own set-point:
-        # _ready drops the goal.
-        restart = restart or (self._reset_ns is not None and ns >= self._reset_ns)
-        due, own, lead = self._schedule.at_state(ns, 1e9 / self._p['rate'], restart)
-        if not due:
-            return
-        if not self._ready(t):
-            self._schedule.forget()     # the next state is due
-            return
-        published, ref = self._lead or (False, None)
-        if own or not published:        # (a lead the stream did not want: the state's own)
-            published, ref = self._offer(t, stamp)
-        self._lead = None
-        if lead is not None:
-            when = Time()
-            set_stamp(when, lead)
-            self._lead = self._offer(t + (lead - ns) * 1e-9, when)
-        if published and ref is not None:   # the set-point that holds at this state
-            self.follow.on_setpoint(t, stamp, ref)
-        self._progress(t)
 
     # ------------------------------------------------------------ planning
 
@@ -303,11 +268,11 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
     def _now(self):
         """``(t, stamp)``: node time in s since the node started, and the message stamp.
 
-        With sync_to_states: the latest stamped state's time and stamp (None, None
-        before one).
+        With sync_to_states: the time and stamp of the latest state or /clock (None, None
+        before a state).
         """
         if self._sync:
-            return self._state_time or (None, None)
+            return self._latest_time()
         now = self.get_clock().now()
         if now.nanoseconds == 0:        # use_sim_time and no /clock yet
             return None, None
@@ -376,6 +341,13 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
         if not self._ready(t):
             raise TrajectoryError(f'no valid {names.JOINT_STATES} message yet: the start state '
                                   'is unknown')
+        if self._sync:
+            if self.clock_paced and self._p['start_from'] == 'measured':
+                self._subscribe_states()
+                raise TrajectoryError(
+                    f'start_from is measured and the set-points are paced by {names.CLOCK}: '
+                    f'{names.JOINT_STATES} is being subscribed again; send the goal again')
+            t = self._pacing_time()[0]  # after the set-points published ahead
         planner = self._planners[kind]
         scratch = Planner(kind, robot=None, joint_limits=planner.joint_limits,
                           task_limits=planner.task_limits)
@@ -403,6 +375,8 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
         self.stream.goal(traj.t0 + traj.duration)
         self._planners[kind].trajectory = traj
         self._active = kind
+        if self.clock_paced and not self._clock_allowed():
+            self._subscribe_states()    # its first state takes the pacing over
         self._goal = what
         self._next_progress = -math.inf
         if what is not None:
@@ -458,7 +432,7 @@ class TrajectoryGenerator(GoalEntryPoints, LoopNode):
             sent.append((self._pub_task, self._task_bytes(ref, stamp)))
         for pub, msg in sent:
             pub.publish(msg)
-        self.stream.sent(*sent)
+        self.stream.sent(stamp_nanoseconds(stamp), *sent)
         return ref if self._active == 'joint' else None
 
     def progress(self, t):

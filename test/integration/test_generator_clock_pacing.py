@@ -1,0 +1,120 @@
+"""sync_to_states paced by /clock: the generator leaves /joint_states while nothing needs it.
+
+A lockstep sim publishes /clock every ``clock_divider`` periods with a state's stamp. Here the
+test plays that sim: 1 kHz states, /clock every 20 ms on a state, set-points at 500 Hz. The
+checks: the generator drops its /joint_states subscription; it publishes every set-point of
+the 2 ms grid exactly once, up to two clock periods and one set-point period ahead, each the
+trajectory sampled at its stamp; a goal starts after what is already published; a new active
+controller gets the window again; a pose goal subscribes to the states again and the states
+take over without publishing a stamp twice.
+"""
+
+import numpy as np
+import pytest
+from rosgraph_msgs.msg import Clock
+
+from robot_interfaces_msgs.msg import SimStatus
+
+from robot_control_py import names
+from robot_control_py.laws.base import JointReference
+from robot_control_py.trajectory.scenario import Planner, joint_goal
+
+from conftest import spin_until
+from test_trajectory_generator import _ns, _send_stamped, _trajectory, HOME, Rig
+
+pytestmark = pytest.mark.ros
+
+MS = 1_000_000
+S0 = 100 * 10 ** 9              # sim time of the first state, ns
+CLOCK_EVERY = 20 * MS
+STEP = 2 * MS                   # 500 Hz set-points
+LEAD = 2 * CLOCK_EVERY + STEP
+
+
+def _clock(rig, ns):
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = ns // 10 ** 9, ns % 10 ** 9
+    rig.clock.publish(msg)
+    assert spin_until(rig.ex, lambda: rig.gen._clock_ns == ns, timeout=5.0, step=0.001)
+    rig.flush()
+
+
+def _stamps(msgs):
+    return [_ns(m.header.stamp) for m in msgs]
+
+
+def _grid(first, last):
+    return list(range(first, last + 1, STEP))
+
+
+def test_the_clock_paces_the_same_grid_and_the_states_take_over_without_repeats(executor):
+    rig = Rig(executor, drive_clock=False, sync_to_states=True, rate=500.0, yield_after=-1.0)
+    status = rig.node.create_publisher(SimStatus, names.SIM_STATUS, 10)
+    _send_stamped(rig, S0, HOME, True)
+    target = HOME + [0.2, -0.1, 0.0, 0.1, 0.0, 0.1, 0.2]
+    assert rig.joint_goal(_trajectory([(0.3, target)])).accepted
+    planned = Planner('joint').replace(joint_goal([0.3], [target], method='quintic'),
+                                       S0 * 1e-9, JointReference.hold(HOME))
+    # States at 1 kHz, /clock with the states of 0 and 20 ms: from the second clock on
+    # the clock paces.
+    _clock(rig, S0)
+    for k in range(1, 21):
+        _send_stamped(rig, S0 + k * MS, HOME + 1e-6 * k, False)
+    assert not rig.gen.clock_paced
+    _clock(rig, S0 + CLOCK_EVERY)
+    assert rig.gen.clock_paced
+    assert spin_until(executor, lambda: rig.states.get_subscription_count() == 0)
+    end = S0 + CLOCK_EVERY + LEAD
+    assert _stamps(rig.joint) == _grid(S0, end)      # each stamp once, none missing
+    assert _stamps(rig.task) == _grid(S0, end)
+    samples = rig.joint_since(S0 * 1e-9 + 1e-6)
+    for t, q, dq, _ in samples:
+        ref = planned.reference(t)
+        np.testing.assert_allclose(q, ref.q, atol=1e-12)
+        np.testing.assert_allclose(dq, ref.dq, atol=1e-12)
+    # The next clock: the window moves on by one clock period.
+    _clock(rig, S0 + 2 * CLOCK_EVERY)
+    end = S0 + 2 * CLOCK_EVERY + LEAD
+    assert _stamps(rig.joint) == _grid(S0, end)
+    # A goal now starts after the set-points already out.
+    second = HOME + [0.05, 0.0, 0.05, 0.0, 0.05, 0.0, 0.05]
+    assert rig.joint_goal(_trajectory([(0.5, second)])).accepted
+    t0 = (end + STEP) * 1e-9
+    follow = Planner('joint').replace(joint_goal([0.5], [second], method='quintic'), t0,
+                                      planned.reference(t0))
+    _clock(rig, S0 + 3 * CLOCK_EVERY)
+    new_end = S0 + 3 * CLOCK_EVERY + LEAD
+    assert _stamps(rig.joint) == _grid(S0, new_end)
+    for t, q, dq, _ in rig.joint_since(t0):
+        np.testing.assert_allclose(q, follow.reference(t).q, atol=1e-12)
+    for t, q, _, _ in rig.joint_since(S0 * 1e-9):
+        if t < t0 - 1e-9:
+            np.testing.assert_allclose(q, planned.reference(t).q, atol=1e-12)
+    # The sim switches the active controller: the window goes out again (from one set-point
+    # before the clock) for the new one, which subscribes only then.
+    status.publish(SimStatus(activation=1))
+    assert spin_until(executor, lambda: rig.gen._activation == 1)
+    count, task_count = len(rig.joint), len(rig.task)
+    status.publish(SimStatus(activation=2))
+    assert spin_until(executor, lambda: len(rig.joint) > count)
+    rig.flush()
+    window = _grid(S0 + 3 * CLOCK_EVERY - STEP, new_end)
+    assert _stamps(rig.joint[count:]) == window
+    assert _stamps(rig.task[task_count:]) == window
+    del rig.joint[count:], rig.task[task_count:]
+    # A pose goal needs the measured state later on: the generator subscribes again, and the
+    # first state hands the pacing back; the states publish no stamp twice.
+    p = rig.task[-1].pose.position
+    o = rig.task[-1].pose.orientation
+    assert rig.pose_goal([p.x, p.y, p.z - 0.01], [o.x, o.y, o.z, o.w], 1.5).accepted
+    pose_t0 = new_end + STEP
+    assert spin_until(executor, lambda: rig.states.get_subscription_count() > 0)
+    seen = len(rig.task)
+    for k, ns in enumerate(range(S0 + 3 * CLOCK_EVERY + MS, pose_t0 + 4 * MS + 1, MS)):
+        _send_stamped(rig, ns, HOME - 1e-6 * k, False)
+    assert not rig.gen.clock_paced
+    # Nothing until the state of the last stamp the clock published (102 ms), then one
+    # set-point ahead at each due state, the pose goal's from its start on.
+    assert _stamps(rig.task[seen:]) == [pose_t0 + k * STEP for k in range(4)]
+    stamps = _stamps(rig.task)
+    assert len(stamps) == len(set(stamps)) and stamps == sorted(stamps)
