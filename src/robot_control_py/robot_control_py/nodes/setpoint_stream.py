@@ -208,15 +208,7 @@ class SyncSchedule:
         """
         tol = self.tolerance
         if ns != self._prev_ns:         # a new state, not the latest one again (restart)
-            gap = None if self._prev_ns is None else ns - self._prev_ns
-            regular = (gap is not None and gap > tol and self._gap is not None
-                       and abs(gap - self._gap) <= tol)
-            if self._resume_ns is not None and self._prev_ns is None:
-                regular, gap = True, self._gap      # the grid of before the clock pacing
-            self._regular = regular
-            self._prev_ns, self._gap = ns, gap
-            if not regular:
-                self.base_ns = None
+            self._track(ns)
         if self._resume_ns is not None:
             if ns < self._resume_ns - tol and not restart:
                 return False, False, None   # its set-point went out with the clock
@@ -232,17 +224,33 @@ class SyncSchedule:
         own = restart or lead is None or abs(ns - lead) > tol
         self.due_ns, self.lead_ns = ns, None
         if self._regular:
-            multiple = math.ceil((period_ns - tol) / self._gap)
-            if self.base_ns is None or multiple != self._multiple or restart:
-                # A gap of whole microseconds but for the stamps' rounding is one exactly.
-                gap = round(self._gap, -3)
-                gap = gap if abs(gap - self._gap) <= 10 else self._gap
-                self.base_ns, self.step_ns, self._multiple = ns, gap * multiple, multiple
-            step = self.step_ns
-            # On the grid (not ns + step): the stamps do not drift with the states' rounding,
-            # so the clock pacing continues them exactly.
-            self.lead_ns = self.base_ns + (round((ns - self.base_ns) / step) + 1) * step
+            self.lead_ns = self._next_lead(ns, period_ns, restart)
         return True, own, self.lead_ns
+
+    def _track(self, ns):
+        """The gap to the new state ``ns``: are the states regular?"""
+        gap = None if self._prev_ns is None else ns - self._prev_ns
+        regular = (gap is not None and gap > self.tolerance and self._gap is not None
+                   and abs(gap - self._gap) <= self.tolerance)
+        if self._resume_ns is not None and self._prev_ns is None:
+            regular, gap = True, self._gap      # the grid of before the clock pacing
+        self._regular = regular
+        self._prev_ns, self._gap = ns, gap
+        if not regular:
+            self.base_ns = None
+
+    def _next_lead(self, ns, period_ns, restart):
+        """The grid stamp after the due state ``ns``; a new grid from ``ns`` if needed."""
+        multiple = math.ceil((period_ns - self.tolerance) / self._gap)
+        if self.base_ns is None or multiple != self._multiple or restart:
+            # A gap of whole microseconds but for the stamps' rounding is one exactly.
+            gap = round(self._gap, -3)
+            gap = gap if abs(gap - self._gap) <= 10 else self._gap
+            self.base_ns, self.step_ns, self._multiple = ns, gap * multiple, multiple
+        step = self.step_ns
+        # On the grid (not ns + step): the stamps do not drift with the states' rounding, so
+        # the clock pacing continues them exactly.
+        return self.base_ns + (round((ns - self.base_ns) / step) + 1) * step
 
 
 def stream_problem(kind, traj, limits, fk, with_task, dt=0.005):
