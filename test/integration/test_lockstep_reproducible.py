@@ -26,9 +26,10 @@ LAUNCH = os.path.join(ROOT, 'scripts', 'launch.py')
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-def run(run_dir, scenario, duration):
+def run(run_dir, scenario, duration, extra=()):
     cmd = [sys.executable, LAUNCH, '--scenario', scenario, '--lockstep', '--only-used',
-           '--duration', str(duration), '--no-plots', '--quiet', '--run-dir', str(run_dir)]
+           '--duration', str(duration), '--no-plots', '--quiet', '--run-dir', str(run_dir),
+           *extra]
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                           cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stdout
@@ -75,3 +76,22 @@ def test_two_lockstep_runs_give_the_same_states_and_results(tmp_path, scenario, 
     if scenario == 'chalkboard':
         fz = np.array([w[2] for w in ra['/ft_sensor/wrench'].values()])
         assert np.abs(fz).max() > 5.0 and np.isfinite(fz).all()    # it touched the table
+
+
+def clock_paced(run_dir):
+    with open(os.path.join(run_dir, 'logs', 'trajectory_generator.log')) as f:
+        return 'pacing the set-points on /clock' in f.read()
+
+
+def test_set_points_paced_by_the_clock_or_by_the_states_give_the_same_run(tmp_path):
+    """The generator paces joint_step by /clock (every 50 periods, the launcher's
+    clock_divider); with /clock every period (no pacing by the clock: under 4 set-point
+    periods apart) the states pace it. The same set-points reach the controller at the same
+    states either way: the same states to the bit, the same table."""
+    a = run(tmp_path / 'a', 'joint_step', 1.5)
+    b = run(tmp_path / 'b', 'joint_step', 1.5, ['-p', 'sim:clock_divider:=1'])
+    assert clock_paced(tmp_path / 'a') and not clock_paced(tmp_path / 'b')
+    assert a['controllers'] == b['controllers']
+    ra, rb = recorded(tmp_path / 'a', 1.5), recorded(tmp_path / 'b', 1.5)
+    assert len(ra['/joint_states']) == 1501
+    assert rb['/joint_states'] == ra['/joint_states']
