@@ -408,8 +408,31 @@ def bounds_text(results, machine):
                       f'SingleThreadedExecutor rebuilds its wait set in Python on every '
                       f'spin (see the profile).'
                       for r in ls['one_process'] if r['executor'] == 'events')
-            + _floor_text(ls.get('floors', []), 'lockstep'))
+            + _floor_text(ls.get('floors', []), 'lockstep')
+            + _compute_bound_text(ls.get('floors', []), results))
     return '\n'.join(out)
+
+
+def _compute_bound_text(floors, results):
+    """The most a lockstep loop can reach against each echo, given the work per cycle that
+    the echo skips (the direct loop's cycle: the step with its checks and the law)."""
+    pid = target_row(results.get('direct', {}).get('rows', []))
+    floors = [f for f in floors if f['mode'] == 'lockstep' and f.get('answers_per_s')]
+    if pid is None or not pid.get('cycles_per_s') or not floors:
+        return ''
+    work = 1e6 / pid['cycles_per_s']
+    parts, needs = [], []
+    for f in floors:
+        trip = 1e6 / f['answers_per_s']
+        where = 'in one process' if f['where'] == 'one' else 'across processes'
+        parts.append(f'{where} with the {f["executor"]} executor {trip / (trip + work):.2f}')
+        needs.append(f'{fmt(trip / 4)} us {where} ({f["executor"]})')
+    return (f' **Bound from the work per cycle:** a lockstep cycle is at least the echo\'s '
+            f'round trip plus the work the echo skips, the step with its safety checks and '
+            f'the law (the direct loop\'s cycle, {fmt(work)} us in this run), so against the '
+            f'echo it reaches at most round trip / (round trip + work): ' + '; '.join(parts)
+            + '. A ratio of 0.8 needs that work under a quarter of the echo\'s round trip: '
+            + ', '.join(needs) + '.')
 
 
 def _warm_step_text(results):
