@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from robot_control_py import names
+from robot_control_py.cycle import AHEAD_SPAN
 from robot_control_py.model import load_robot
 from robot_control_py.testing import SimRig
 from robot_interfaces_msgs.srv import ResetSim
@@ -67,3 +68,44 @@ def test_reset_mid_motion_holds_the_reset_state(controller):
                                    np.tile(HOME, (len(refs), 1)), atol=1e-12)
         assert rig.controllers[controller].commanding
         assert rig.generator.get_parameter('scenario').value == ''
+
+
+def test_reset_while_the_generator_paces_by_the_clock():
+    """With /clock every 50 periods (the launcher's lockstep) the generator leaves
+    /joint_states once its joint trajectory runs. A reset then has it wait for the reset
+    state (subscribing again), hold it, and go back to the clock's pace; a switch of the
+    active controller gets the set-points ahead again. The arm holds the reset state, and
+    every set-point after the reset is the hold."""
+    params = {names.SIM_NODE: {'clock_divider': 50}}
+    with SimRig(controllers=[names.JOINT_PID, names.COMPUTED_TORQUE], generator=True,
+                params=params) as rig:
+        gen = rig.generator
+        rig.run_for(0.2)
+        assert gen.clock_paced
+        assert rig.joint_goal([(1.5, AWAY)]).accepted
+        rig.run_for(0.7)
+        assert gen.clock_paced
+        assert np.abs(rig.q - HOME).max() > 0.1
+        res = rig.call(ResetSim, names.SRV_RESET, ResetSim.Request(configuration='home'))
+        assert res.success, res.message
+        rig.run_for(0.5)
+        assert rig.status[-1].resets == 1
+        reset_t = rig.status[-1].last_reset_time
+        rig.run_for(0.3)
+        assert gen.clock_paced                       # the hold is a joint trajectory again
+        # A switch while the clock paces: the new controller takes over at once.
+        rig.activate(names.COMPUTED_TORQUE)
+        rig.run_for(0.3)
+        assert rig.controllers[names.COMPUTED_TORQUE].commanding
+        after = [m for m in rig.states if stamp(m) >= reset_t - 1e-9]
+        q = np.array([m.position for m in after])
+        assert len(after) > 900 and np.abs(q - HOME).max() < 2e-3, np.abs(q - HOME).max()
+        # The set-points published ahead before the reset are stamped in the AHEAD_SPAN
+        # after it, which the controllers ignore; every one after it is the hold.
+        last = {}
+        for m in rig.joint_references:
+            if stamp(m) >= reset_t + AHEAD_SPAN - 1e-9:
+                last[round(stamp(m) * 1e9)] = m
+        assert len(last) > 100              # (it yields 0.5 s after the reset)
+        np.testing.assert_allclose([m.points[0].positions for m in last.values()],
+                                   np.tile(HOME, (len(last), 1)), atol=1e-12)

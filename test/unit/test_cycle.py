@@ -402,6 +402,26 @@ def test_sync_waits_for_the_first_set_point_of_a_stream_and_not_after_its_end():
     assert sync.hold_back('s20', 0.020) and sync.arrived(0.020) == 's20'
 
 
+def test_after_a_reset_the_set_points_of_the_next_ahead_span_are_ignored_and_not_waited_for():
+    """The generator may have published set-points up to 0.2 s ahead for the old state
+    (paced by /clock); after a reset those stamped in the AHEAD_SPAN after it are ignored
+    (the controller holds the reset state), and its states answer without waiting."""
+    sync = ReferenceSync(P)
+    sync.stream(0.0)
+    sync.arrived(0.900)
+    sync.forget(reset=0.901)
+    assert sync.blackout == (0.901, 0.901 + AHEAD_SPAN)
+    assert sync.ignores(0.901) and sync.ignores(1.0) and not sync.ignores(0.901 + AHEAD_SPAN)
+    assert not sync.ignores(0.9)                     # (before the reset: old anyway)
+    assert not sync.hold_back('s', 0.901) and not sync.hold_back('s', 1.15)
+    assert sync.hold_back('s', 0.901 + AHEAD_SPAN)   # from there on the stream counts again
+    assert sync.arrived(0.901 + AHEAD_SPAN) == 's'
+    # Without a period (real time) a reset ignores nothing.
+    plain = ReferenceSync(0.0)
+    plain.forget(reset=1.0)
+    assert plain.blackout is None and not plain.ignores(1.1)
+
+
 def test_sync_without_a_period_never_waits_for_references():
     sync = ReferenceSync(0.0)
     sync.stream(0.0)

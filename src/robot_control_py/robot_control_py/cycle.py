@@ -579,6 +579,11 @@ class ReferenceSync:
 
     Until then the state waits (the newest one only).
 
+    After a sim reset (``forget(reset)``, with ``period`` > 0) the references stamped in the
+    ``AHEAD_SPAN`` after the reset are ignored (``ignores``) and not waited for: the
+    generator may have published them ahead for the old state, and starts anything new
+    after them (the controller holds the reset state meanwhile).
+
     Attributes
     ----------
     period : float
@@ -594,6 +599,8 @@ class ReferenceSync:
         streams); None until it says.
     waiting : object or None
         The state held back, as given to ``hold_back``.
+    blackout : tuple of float or None
+        ``(reset, reset + AHEAD_SPAN)``: references stamped in it are ignored, s.
     """
 
     def __init__(self, period=0.0):
@@ -602,6 +609,11 @@ class ReferenceSync:
         self.latest = self.latest_wrench = None
         self.window = None
         self.waiting = None
+        self.blackout = None
+
+    def ignores(self, t):
+        """Is a reference stamped ``t`` (s) one to ignore after a sim reset?"""
+        return self.blackout is not None and self.blackout[0] - 1e-9 <= t < self.blackout[1]
 
     def due(self, t):
         """Is an input for a state stamped ``t`` (s) still to come?"""
@@ -609,7 +621,7 @@ class ReferenceSync:
             self.latest_wrench is None or self.latest_wrench < t - 1e-9))
 
     def _reference_due(self, t):
-        if self.period <= 0.0:
+        if self.period <= 0.0 or self.ignores(t):
             return False
         if self.window is None:
             return self.latest is not None and self.latest <= t - self.period + 1e-6
@@ -647,6 +659,9 @@ class ReferenceSync:
         self.window = (float(first), float(last))
         return self._release()
 
-    def forget(self):
-        """Drop the stamps and the waiting state (a sim reset, the inputs closed)."""
+    def forget(self, reset=None):
+        """Drop the stamps and the waiting state (the inputs closed, or a sim reset at
+        ``reset``, s: see ``blackout``)."""
         self.latest = self.latest_wrench = self.waiting = None
+        if reset is not None and self.period > 0.0:
+            self.blackout = (float(reset), float(reset) + AHEAD_SPAN)

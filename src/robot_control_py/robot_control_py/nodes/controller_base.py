@@ -380,10 +380,11 @@ class ControllerNode(LoopNode):
             self._reset_time = reset
             with self._lock:
                 self.cycle.forget_references()
-            self.sync.forget()
+            self.sync.forget(reset)
             self.get_logger().info(
                 f'the sim was reset at t = {self._reset_time:.3f} s: references stamped '
-                'before it are dropped; the hand-over holds the reset state')
+                'before it are dropped (in lockstep also those of the next '
+                f'{AHEAD_SPAN:g} s); the hand-over holds the reset state')
         self.switching.on_status(msg)
 
     def _on_housekeeping(self):
@@ -420,7 +421,7 @@ class ControllerNode(LoopNode):
             return
         stamp = (self.joint_references.stamp(data) if convert is self.joint_references
                  else stamp_seconds(data.header.stamp))
-        if 0.0 < stamp < self._reset_time - 1e-9:
+        if 0.0 < stamp < self._reset_time - 1e-9 or self.sync.ignores(stamp):
             return                      # streamed before a sim reset: old, not an error
         if self.cycle.t_state is None:
             self.cycle.observe(stamp)   # before any state: its stamp dates it (hand-over age)

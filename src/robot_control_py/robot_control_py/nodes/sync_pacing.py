@@ -68,6 +68,7 @@ class SyncPacing:
         self._clock_wall = 0.0          # time.monotonic() of the latest
         self._lead_end = None           # clock pacing: the last grid stamp offered, ns
         self._activation = None         # /sim/status activation count
+        self._reset_blackout_ns = 0     # no goal starts before: a sim reset + AHEAD_SPAN
         self._subscribe_states()
         if self._sync:
             self.create_subscription(Clock, names.CLOCK, self._on_clock, 10)
@@ -199,10 +200,18 @@ class SyncPacing:
         """``(t, stamp)``: when a goal committed now starts (None, None before a state).
 
         On the states the latest state; on the clock the grid stamp after the last one
-        published."""
-        if not self.clock_paced:
-            return self._state_time or (None, None)
-        ns = self._lead_end + self._schedule.step_ns
+        published; not before ``AHEAD_SPAN`` after a sim reset (the controllers ignore the
+        set-points stamped in it, ``cycle.ReferenceSync``)."""
+        if self.clock_paced:
+            ns = self._lead_end + self._schedule.step_ns
+        elif self._state_time is None:
+            return None, None
+        else:
+            ns = stamp_nanoseconds(self._state_time[1])
+        if ns < self._reset_blackout_ns:
+            ns = self._reset_blackout_ns
+        elif not self.clock_paced:
+            return self._state_time
         stamp = Time()
         set_stamp(stamp, ns)
         return (ns - self._origin_ns) * 1e-9, stamp

@@ -33,6 +33,7 @@ from robot_control_py.base_node import LoopNode
 from robot_control_py.conversions import (JointIndex, ReferenceLimits,
                                           SimResets, seconds_to_nanoseconds,
                                           stamp_nanoseconds, stamp_seconds)
+from robot_control_py.cycle import AHEAD_SPAN
 from robot_control_py.laws.base import JointReference, RobotState
 from robot_control_py.model import Dynamics, load_robot
 from robot_control_py.nodes.follow_joint_trajectory import FollowJointTrajectoryServer
@@ -247,6 +248,7 @@ class TrajectoryGenerator(GoalEntryPoints, SyncPacing, LoopNode):
         if reset is None:
             return
         self._reset_ns = seconds_to_nanoseconds(reset)
+        self._reset_blackout_ns = self._reset_ns + seconds_to_nanoseconds(AHEAD_SPAN)
         if self.clock_paced:
             self._clock_back()          # the reset state is still to come
         elif self._sync and self._state_time is not None and \
