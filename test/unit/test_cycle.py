@@ -225,6 +225,24 @@ def test_a_set_point_published_again_changes_nothing(panda, dyn):
     assert plain.offer(refs[4], 0.4) == 'reference'
 
 
+def test_before_any_state_set_points_ahead_wait_for_the_first_state(panda, dyn):
+    """A controller activated in lockstep may get the generator's window ahead (up to 0.1 s)
+    before its first state: the first state decides which set-point and posture hold."""
+    law = OperationalSpace(panda)
+    cyc = ControlCycle(law, panda)
+    cyc.ahead = AHEAD_SPAN
+    postures = {k: JointReference.hold(panda.home + 0.01 * k) for k in range(10)}
+    for k in range(10):                             # stamps 0.100 .. 0.118 s
+        assert cyc.offer(postures[k], 0.1 + 2e-3 * k) == 'posture'
+    assert cyc.pending_posture is None              # none taken before a state
+    cyc.observe(0.104)
+    np.testing.assert_allclose(cyc.pending_posture.q, postures[2].q)
+    cyc.activate()
+    cyc.step(state(panda, 0.105))                   # the hand-over holds its configuration
+    cyc.step(state(panda, 0.106))                   # then the posture of 0.106 s, not later
+    np.testing.assert_allclose(law.posture.q, postures[3].q)
+
+
 def test_references_waiting_for_their_state_are_dropped_by_a_reset_or_once_old(panda, dyn):
     cyc = ControlCycle(pd(dyn), panda)
     cyc.ahead = 6e-3

@@ -253,8 +253,9 @@ class ControlCycle:
                 return 'old'
             self._offered[what] = stamp
         t = self.t_state
-        if (stamp is not None and t is not None and self.ahead > 0.0
-                and t + AHEAD_TOLERANCE < stamp <= t + self.ahead):
+        # (before any state, with ``ahead``: the first state decides which holds)
+        if (stamp is not None and self.ahead > 0.0
+                and (t is None or t + AHEAD_TOLERANCE < stamp <= t + self.ahead)):
             if len(self._ahead) >= AHEAD_MAX:
                 self._ahead.pop(0)
             bisect.insort(self._ahead, (stamp, reference), key=lambda item: item[0])

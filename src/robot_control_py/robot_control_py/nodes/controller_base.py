@@ -423,7 +423,7 @@ class ControllerNode(LoopNode):
                  else stamp_seconds(data.header.stamp))
         if 0.0 < stamp < self._reset_time - 1e-9 or self.sync.ignores(stamp):
             return                      # streamed before a sim reset: old, not an error
-        if self.cycle.t_state is None:
+        if self.cycle.t_state is None and not self.cycle.ahead:
             self.cycle.observe(stamp)   # before any state: its stamp dates it (hand-over age)
         if self.cycle.offer(ref, stamp) == 'reference':
             self.inputs.released(self.sync.arrived(stamp))
