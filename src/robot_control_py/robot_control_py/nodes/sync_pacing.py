@@ -146,7 +146,7 @@ class SyncPacing:
     def _clock_fits(self, ns):
         """Does /clock stamped ``ns`` pace: on the latest state, often enough?"""
         gap, step = self._clock_gap, self._schedule.step_ns
-        return (gap is not None and self._schedule.lead_ns is not None
+        return (gap is not None and step is not None and self._schedule.lead_ns is not None
                 and gap >= CLOCK_MIN_STEPS * step and 2 * gap + step <= LEAD_MAX * 1e9
                 and abs(ns - self._state_ns) <= gap // 2)
 
@@ -162,7 +162,7 @@ class SyncPacing:
         if prev is not None and ns > prev:
             self._clock_gap = ns - prev
         if not self.clock_paced:
-            if not (self._clock_allowed() and self._clock_fits(ns)):
+            if not (self._clock_fits(ns) and self._clock_allowed()):     # (cheap test first)
                 return
             self.clock_paced, self._lead_end = True, self._schedule.lead_ns
             self._drop_states()
