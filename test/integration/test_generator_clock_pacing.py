@@ -118,3 +118,28 @@ def test_the_clock_paces_the_same_grid_and_the_states_take_over_without_repeats(
     assert _stamps(rig.task[seen:]) == [pose_t0 + k * STEP for k in range(4)]
     stamps = _stamps(rig.task)
     assert len(stamps) == len(set(stamps)) and stamps == sorted(stamps)
+
+
+def test_a_clock_off_the_sims_period_ends_the_clock_pacing(executor):
+    """A /clock that jumps (a careless or hostile publisher) publishes nothing ahead: the
+    generator goes back to the states, from the last stamp it published."""
+    rig = Rig(executor, drive_clock=False, sync_to_states=True, rate=500.0, yield_after=-1.0)
+    _send_stamped(rig, S0, HOME, True)
+    _clock(rig, S0)
+    for k in range(1, 21):
+        _send_stamped(rig, S0 + k * MS, HOME + 1e-6 * k, False)
+    _clock(rig, S0 + CLOCK_EVERY)
+    assert rig.gen.clock_paced
+    end = S0 + CLOCK_EVERY + LEAD
+    assert _stamps(rig.joint) == _grid(S0, end)
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = (S0 + 10 ** 9) // 10 ** 9, 0     # 1 s ahead
+    rig.clock.publish(msg)
+    assert spin_until(executor, lambda: not rig.gen.clock_paced)
+    rig.flush()
+    assert _stamps(rig.joint) == _grid(S0, end)      # nothing more ahead
+    assert spin_until(executor, lambda: rig.states.get_subscription_count() > 0)
+    # The states take over from the last stamp published.
+    for k, ns in enumerate(range(S0 + 21 * MS, end + 2 * MS + 1, MS)):
+        _send_stamped(rig, ns, HOME - 1e-6 * k, False)
+    assert _stamps(rig.joint) == _grid(S0, end + 2 * STEP)

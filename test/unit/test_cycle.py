@@ -219,6 +219,13 @@ def test_a_set_point_published_again_changes_nothing(panda, dyn):
     # After a reset every stamp counts again.
     cyc.forget_references()
     assert cyc.offer(refs[3], 6e-3) == 'reference'
+    # A reference stamped far ahead (a careless publisher) is taken at once and blocks no
+    # later set-point; one stamped ahead but not yet due waits.
+    far = JointReference.hold(panda.home + 0.3)
+    assert cyc.offer(far, 1e6) == 'reference'
+    assert cyc.offer(refs[5], 0.2) == 'reference'
+    np.testing.assert_allclose(cyc.step(state(panda, 0.199)).reference, far.q)
+    np.testing.assert_allclose(cyc.step(state(panda, 0.2)).reference, refs[5].q)
     # Without ``ahead`` (real time) nothing is dropped.
     plain = ControlCycle(pd(dyn), panda)
     plain.offer(refs[5], 0.5)

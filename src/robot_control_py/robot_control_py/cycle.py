@@ -247,12 +247,13 @@ class ControlCycle:
         what = self._route(reference)
         if what == 'ignored':
             return what
+        t = self.t_state
         if self.ahead > 0.0 and stamp is not None and stamp > 0.0:
             last = self._offered.get(what)
             if last is not None and stamp < last - AHEAD_TOLERANCE:
                 return 'old'
-            self._offered[what] = stamp
-        t = self.t_state
+            if t is not None and stamp <= t + self.ahead:   # (a stamp far ahead blocks none)
+                self._offered[what] = stamp
         # (before any state, with ``ahead``: the first state decides which holds)
         if (stamp is not None and self.ahead > 0.0
                 and (t is None or t + AHEAD_TOLERANCE < stamp <= t + self.ahead)):
@@ -285,6 +286,8 @@ class ControlCycle:
             what = self._route(reference)
             if what != 'ignored' and stamp >= t - self.ahead:
                 self._store(what, reference, stamp)
+        while self._ahead and self._ahead[-1][0] > t + self.ahead:
+            self._ahead.pop()           # stamped further ahead than any set-point waits
 
     def forget_references(self):
         """Drop the offered references and posture not used yet (a sim reset made them old):

@@ -68,6 +68,8 @@ class SyncPacing:
         self._clock_wall = 0.0          # time.monotonic() of the latest
         self._lead_end = None           # clock pacing: the last grid stamp offered, ns
         self._activation = None         # /sim/status activation count
+        self._again_at = None           # /clock stamp of the last window published again
+        self._pace_gap = None           # clock pacing: the /clock period, ns
         self._reset_blackout_ns = 0     # no goal starts before: a sim reset + AHEAD_SPAN
         self._subscribe_states()
         if self._sync:
@@ -159,12 +161,18 @@ class SyncPacing:
             if self.clock_paced:
                 self._clock_back()
             return
-        if prev is not None and ns > prev:
-            self._clock_gap = ns - prev
+        if prev is None or ns == prev:
+            return                      # (the same /clock again: a state said again)
+        self._clock_gap = ns - prev
+        if self.clock_paced and abs(self._clock_gap - self._pace_gap) > SYNC_TOLERANCE_NS:
+            self._leave_clock(f'{names.CLOCK} jumped by {self._clock_gap * 1e-6:g} ms, not '
+                              f'the {self._pace_gap * 1e-6:g} ms of the lockstep sim')
+            return
         if not self.clock_paced:
             if not (self._clock_fits(ns) and self._clock_allowed()):     # (cheap test first)
                 return
             self.clock_paced, self._lead_end = True, self._schedule.lead_ns
+            self._pace_gap = self._clock_gap
             self._drop_states()
             self.get_logger().info(
                 f'pacing the set-points on {names.CLOCK} (every {self._clock_gap * 1e-6:g} '
@@ -174,8 +182,10 @@ class SyncPacing:
         self._publish_ahead(ns + 2 * self._clock_gap + self._schedule.step_ns)
 
     def _publish_ahead(self, until_ns):
-        """Clock pacing: offer the grid's set-points after the last one up to ``until_ns``."""
+        """Clock pacing: offer the grid's set-points after the last one up to ``until_ns``
+        (at most ``LEAD_MAX`` after the latest /clock)."""
         step, origin = self._schedule.step_ns, self._origin_ns
+        until_ns = min(until_ns, self._clock_ns + round(LEAD_MAX * 1e9))
         ns = self._lead_end + step
         while ns <= until_ns:
             stamp = Time()
@@ -190,6 +200,14 @@ class SyncPacing:
         self.clock_paced, self._lead_end = False, None
         self._schedule.forget()
         self._measured, self._state_time, self._state_ns = None, None, -1
+        self._subscribe_states()
+
+    def _leave_clock(self, why):
+        """Stop the clock pacing now: the states pace from the last stamp published."""
+        self.get_logger().warning(f'{why}: pacing the set-points on {names.JOINT_STATES}')
+        self.clock_paced = False
+        self._schedule.resume(self._lead_end)
+        self._lead = (True, None)
         self._subscribe_states()
 
     def _watch_clock(self):
@@ -230,5 +248,7 @@ class SyncPacing:
         """/sim/status ``activation``: a new active controller needs the window ahead."""
         changed = self._activation is not None and activation != self._activation
         self._activation = activation
-        if changed and self.clock_paced and self._clock_ns is not None:
+        if (changed and self.clock_paced and self._clock_ns is not None
+                and self._clock_ns != self._again_at):     # (once per /clock at most)
+            self._again_at = self._clock_ns
             self.stream.again(self._clock_ns - self._schedule.step_ns)
