@@ -194,6 +194,7 @@ class ControlCycle:
         self.ahead = 0.0
         self._ahead = []                # (stamp, reference) waiting for their state, in order
         self._offered = {}              # use -> stamp of the latest reference offered (ahead)
+        self._unmeasured = None         # (state, law, output) of a step(defer=True)
         self._wrench = None
         self._wrench_t = None
         self._t_start = None
@@ -334,8 +335,12 @@ class ControlCycle:
 
     # -- the cycle --------------------------------------------------------------------------
 
-    def step(self, state):
+    def step(self, state, defer=False):
         """Run one cycle on ``state``; return the ``CycleOutput``.
+
+        ``defer``: leave the measurement (reference, feedback, error, metrics) to
+        ``finish``, so that a node can send the command first (lockstep: the sim steps
+        meanwhile).
 
         Raises
         ------
@@ -343,6 +348,7 @@ class ControlCycle:
             The law refused the state or the reference, or gave something other than ``n``
             finite numbers; no command is produced (the caller counts it).
         """
+        self.finish()
         t = state.t
         self.t_state = t
         self.state = state
@@ -370,7 +376,7 @@ class ControlCycle:
                 self._ztime = t + period if self._ztime is None else max(
                     self._ztime + period, t + 0.5 * period)
         self._t_prev = t
-        return self._output(state, u, ran, held)
+        return self._output(state, u, ran, held, defer)
 
     def _start(self, state):
         """Bumpless start: reset the law, hold the measured state, restart the metrics."""
@@ -511,16 +517,29 @@ class ControlCycle:
         robot = self.robot
         return robot.velocity_limit if self.law.output == 'velocity' else robot.effort_limit
 
-    def _output(self, state, u, ran, held):
+    def _output(self, state, u, ran, held, defer=False):
         limit = self.limit()
         saturated = np.abs(u) >= limit * (1.0 - 1e-12)
         command = np.clip(u, -limit, limit)
         self.last_command = command
-        if not self._measure:
-            return CycleOutput(command, u, saturated, _EMPTY, _EMPTY, _EMPTY, _EMPTY, held)
-        ref, fb, err, err_rate = self.measure(state, ran)
-        self.metrics.update(err, bool(saturated.any()))
-        if saturated.any():
+        out = CycleOutput(command, u, saturated, _EMPTY, _EMPTY, _EMPTY, _EMPTY, held)
+        if self._measure:
+            self._unmeasured = (state, ran, out)
+            if not defer:
+                self.finish()
+        return out
+
+    def finish(self):
+        """Measure the cycle that ``step(..., defer=True)`` left, filling in its output (and
+        the metrics); nothing if there is none."""
+        if self._unmeasured is None:
+            return
+        state, ran, out = self._unmeasured
+        self._unmeasured = None
+        out.reference, out.feedback, out.error, out.error_rate = self.measure(state, ran)
+        saturated = bool(out.saturated.any())
+        self.metrics.update(out.error, saturated)
+        if saturated:
             self._saturated_cycles += 1
         self.cycles += 1
         ring = self._ring
@@ -530,7 +549,6 @@ class ControlCycle:
         if span > 0.0:
             # ring[k] held the time RATE_WINDOW + 1 cycles ago (or of the first cycle)
             self.loop_rate = min(self.cycles - 1, RATE_WINDOW + 1) / span
-        return CycleOutput(command, u, saturated, ref, fb, err, err_rate, held)
 
     def measure(self, state, law=None):
         """Reference, feedback, error and error rate of this cycle, each shape (m,).

@@ -450,12 +450,13 @@ class ControllerNode(LoopNode):
             if not self.commanding:
                 return
             try:
-                out = self.cycle.step(state)
+                out = self.cycle.step(state, defer=True)   # the command first
             except ValueError as exc:
                 self._reject('joint_states', f'the law refused the state: {exc}')
                 return
             ns = self.states.stamp_ns(data)
             self._cmd_pub.publish(self._cmd_bytes(ns, self._command_mode, out.command))
+            self.cycle.finish()         # the measurement while the sim steps
             self._answered += 1
             self._cycle_times.add(time.perf_counter() - t0)
             if self.cycle.cycles % self._divider == 0 and wanted(self._state_pub):
