@@ -427,12 +427,15 @@ def _compute_bound_text(floors, results):
         where = 'in one process' if f['where'] == 'one' else 'across processes'
         parts.append(f'{where} with the {f["executor"]} executor {trip / (trip + work):.2f}')
         needs.append(f'{fmt(trip / 4)} us {where} ({f["executor"]})')
-    return (f' **Bound from the work per cycle:** a lockstep cycle is at least the echo\'s '
-            f'round trip plus the work the echo skips, the step with its safety checks and '
-            f'the law (the direct loop\'s cycle, {fmt(work)} us in this run), so against the '
-            f'echo it reaches at most round trip / (round trip + work): ' + '; '.join(parts)
-            + '. A ratio of 0.8 needs that work under a quarter of the echo\'s round trip: '
-            + ', '.join(needs) + '.')
+    return (f' **Bound from the work per cycle:** a lockstep cycle is the echo\'s round '
+            f'trip plus the work the echo skips, the step with its safety checks and the law '
+            f'(the direct loop\'s cycle, {fmt(work)} us in this run), less what of it overlaps '
+            f'in the other process (across processes the controller measures its cycle after '
+            f'sending the command, and the sim publishes before its bookkeeping). With all '
+            f'of it in series the loop reaches round trip / (round trip + work) of the echo: '
+            + '; '.join(parts)
+            + '. A ratio of 0.8 then needs that work under a quarter of the echo\'s round '
+              'trip: ' + ', '.join(needs) + '; in one process nothing overlaps.')
 
 
 def _warm_step_text(results):

@@ -466,3 +466,28 @@ def test_sync_waits_for_the_wrench_of_the_state_and_forget_drops_every_stamp():
     sync.forget()
     assert sync.latest is None and sync.latest_wrench is None and sync.waiting is None
     assert sync.hold_back('s3', 0.003)
+
+
+def test_a_deferred_measurement_is_the_same_and_comes_with_finish(panda, dyn):
+    """A node sends the command first (step(defer=True)) and measures after (finish): the
+    same command, the same numbers, and the metrics count the cycle only then."""
+    ref = JointReference.hold(panda.home + 0.01)
+    now, later = ControlCycle(pd(dyn), panda), ControlCycle(pd(dyn), panda)
+    for cyc in (now, later):
+        cyc.activate()
+        cyc.step(state(panda, 0.0))
+        cyc.offer(ref)
+    a = now.step(state(panda, DT, panda.home + 0.002))
+    b = later.step(state(panda, DT, panda.home + 0.002), defer=True)
+    np.testing.assert_array_equal(a.command, b.command)
+    assert b.error.size == 0 and later.cycles == now.cycles - 1
+    later.finish()
+    np.testing.assert_array_equal(a.error, b.error)
+    np.testing.assert_array_equal(a.reference, b.reference)
+    assert later.cycles == now.cycles and later.stats() == now.stats()
+    later.finish()                                  # nothing left: no second count
+    assert later.cycles == now.cycles
+    # A step left unfinished is measured by the next step, before that one changes anything.
+    c = later.step(state(panda, 2 * DT, panda.home), defer=True)
+    later.step(state(panda, 3 * DT, panda.home))
+    np.testing.assert_allclose(c.error, ref.q - panda.home)
