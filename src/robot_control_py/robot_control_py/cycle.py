@@ -249,20 +249,19 @@ class ControlCycle:
         if what == 'ignored':
             return what
         t = self.t_state
-        if self.ahead > 0.0 and stamp is not None and stamp > 0.0:
+        if self.ahead > 0.0 and stamp is not None:
             last = self._offered.get(what)
-            if last is not None and stamp < last - AHEAD_TOLERANCE:
+            if stamp > 0.0 and last is not None and stamp < last - AHEAD_TOLERANCE:
                 return 'old'
-            if t is not None and stamp <= t + self.ahead:   # (a stamp far ahead blocks none)
-                self._offered[what] = stamp
-        # (before any state, with ``ahead``: the first state decides which holds)
-        if (stamp is not None and self.ahead > 0.0
-                and (t is None or t + AHEAD_TOLERANCE < stamp <= t + self.ahead)):
-            if len(self._ahead) >= AHEAD_MAX:
-                self._ahead.pop(0)
-            bisect.insort(self._ahead, (stamp, reference), key=lambda item: item[0])
-        else:
-            self._store(what, reference, t)
+            if stamp > 0.0 and t is not None and stamp <= t + self.ahead:
+                self._offered[what] = stamp     # (a stamp far ahead blocks none)
+            # (before any state the first state decides which holds)
+            if t is None or t + AHEAD_TOLERANCE < stamp <= t + self.ahead:
+                if len(self._ahead) >= AHEAD_MAX:
+                    self._ahead.pop(0)
+                bisect.insort(self._ahead, (stamp, reference), key=lambda item: item[0])
+                return what
+        self._store(what, reference, t)
         return what
 
     def _route(self, reference):

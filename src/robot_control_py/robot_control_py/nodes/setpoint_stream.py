@@ -176,10 +176,13 @@ class SyncSchedule:
     def grid_for(self, period_ns):
         """``grid`` if its step is the one of ``period_ns`` (1e9 / rate), else None."""
         grid = self.grid
-        if grid is None or math.ceil((period_ns - self.tolerance) / self._gap) != \
-                self._multiple:
-            return None
-        return grid
+        return grid if grid is not None and self._multiple_for(period_ns) == self._multiple \
+            else None
+
+    def _multiple_for(self, period_ns):
+        """State gaps per set-point period ``period_ns`` (the first state at least one
+        period, less ``tolerance``, after the last)."""
+        return math.ceil((period_ns - self.tolerance) / self._gap)
 
     def resume(self, lead_ns):
         """The set-points up to ``lead_ns`` (on the grid) went out without the states (clock
@@ -241,7 +244,7 @@ class SyncSchedule:
 
     def _next_lead(self, ns, period_ns, restart):
         """The grid stamp after the due state ``ns``; a new grid from ``ns`` if needed."""
-        multiple = math.ceil((period_ns - self.tolerance) / self._gap)
+        multiple = self._multiple_for(period_ns)
         if self.base_ns is None or multiple != self._multiple or restart:
             # A gap of whole microseconds but for the stamps' rounding is one exactly.
             gap = round(self._gap, -3)

@@ -110,10 +110,7 @@ class SyncPacing:
                 and ns == stamp_nanoseconds(self._state_time[1])):
             self.stream.repeat()        # the sim said the state again: a late subscriber
             return
-        t = (ns - self._origin_ns) * 1e-9
-        stamp = Time()
-        set_stamp(stamp, ns)
-        self._state_time = (t, stamp)
+        t, stamp = self._state_time = self._at(ns)
         # A sim reset's state (or a stamp that goes back) is due with its own set-point:
         # _ready drops the goal.
         restart = restart or (self._reset_ns is not None and ns >= self._reset_ns)
@@ -128,9 +125,7 @@ class SyncPacing:
             published, ref = self._offer(t, stamp)
         self._lead = None
         if lead is not None:
-            when = Time()
-            set_stamp(when, lead)
-            self._lead = self._offer((lead - self._origin_ns) * 1e-9, when)
+            self._lead = self._offer(*self._at(lead))
         if published and ref is not None:   # the set-point that holds at this state
             self.follow.on_setpoint(t, stamp, ref)
         self._progress(t)
@@ -188,9 +183,7 @@ class SyncPacing:
         until_ns = min(until_ns, self._clock_ns + round(LEAD_MAX * 1e9))
         ns = self._lead_end + step
         while ns <= until_ns:
-            stamp = Time()
-            set_stamp(stamp, ns)
-            self._offer((ns - origin) * 1e-9, stamp)
+            self._offer(*self._at(ns))
             self._lead_end = ns
             ns += step
         self._progress((self._clock_ns - origin) * 1e-9)
@@ -221,18 +214,13 @@ class SyncPacing:
         published; not before ``AHEAD_SPAN`` after a sim reset (the controllers ignore the
         set-points stamped in it, ``cycle.ReferenceSync``)."""
         if self.clock_paced:
-            ns = self._lead_end + self._schedule.step_ns
-        elif self._state_time is None:
+            return self._at(max(self._lead_end + self._schedule.step_ns,
+                                self._reset_blackout_ns))
+        if self._state_time is None:
             return None, None
-        else:
-            ns = stamp_nanoseconds(self._state_time[1])
-        if ns < self._reset_blackout_ns:
-            ns = self._reset_blackout_ns
-        elif not self.clock_paced:
-            return self._state_time
-        stamp = Time()
-        set_stamp(stamp, ns)
-        return (ns - self._origin_ns) * 1e-9, stamp
+        if stamp_nanoseconds(self._state_time[1]) < self._reset_blackout_ns:
+            return self._at(self._reset_blackout_ns)
+        return self._state_time
 
     def _latest_time(self):
         """``(t, stamp)`` of the latest state or /clock, whichever is later."""
@@ -240,9 +228,13 @@ class SyncPacing:
         if self._clock_ns is None or (state is not None and
                                       stamp_nanoseconds(state[1]) >= self._clock_ns):
             return state or (None, None)
+        return self._at(self._clock_ns)
+
+    def _at(self, ns):
+        """``(t, stamp)`` of stamp ``ns`` (int): node time, s, and the message stamp."""
         stamp = Time()
-        set_stamp(stamp, self._clock_ns)
-        return (self._clock_ns - self._origin_ns) * 1e-9, stamp
+        set_stamp(stamp, ns)
+        return (ns - self._origin_ns) * 1e-9, stamp
 
     def _on_activation(self, activation):
         """/sim/status ``activation``: a new active controller needs the window ahead."""
