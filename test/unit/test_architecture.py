@@ -12,7 +12,7 @@ SIM = os.path.join(ROOT, 'src', 'robot_sim_py', 'robot_sim_py')
 
 #: Module (dotted, prefix match) -> layer, as in docs/architecture.md.
 LAYERS = {
-    'robot_control_py.names': 0, 'robot_control_py.spatial': 0,
+    'robot_control_py.names': 0, 'robot_control_py.spatial': 0, 'robot_control_py.numeric': 0,
     'robot_control_py.model': 1, 'robot_control_py.design': 1, 'robot_control_py.metrics': 1,
     'robot_control_py.description': 1, 'robot_control_py.health': 1,
     'robot_control_py.laws': 2,

@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from robot_control_py import names
 from robot_control_py.laws.base import JointReference, RobotState, SensorWrench, TaskReference
+from robot_control_py.numeric import all_finite
 from robot_control_py.spatial import matrix_quaternion, quaternion_matrix, unit_quaternion_problem
 
 NS_PER_S = 1_000_000_000
@@ -555,7 +556,7 @@ def command_data(msg, index):
         Unknown, duplicate or missing names, wrong size, non-finite values.
     """
     data = index.in_model_order(msg.data, msg.name)
-    if not np.isfinite(data).all():
+    if not all_finite(data):
         raise ValueError('non-finite values')
     return data
 

@@ -46,6 +46,7 @@ import numpy as np
 from robot_control_py.laws.base import JointReference, TaskReference
 from robot_control_py.metrics import RunningMetrics
 from robot_control_py.model import Dynamics
+from robot_control_py.numeric import all_finite, clip
 from robot_control_py.spatial import pose_vector, so3_error
 
 #: A reference at most this old (s of state time) at activation is handed over to the law.
@@ -505,7 +506,7 @@ class ControlCycle:
 
     def _checked(self, u):
         u = np.asarray(u, dtype=float)
-        if u.shape != (self.n,) or not np.isfinite(u).all():
+        if u.shape != (self.n,) or not all_finite(u):
             raise ValueError(f'law output {u} is not {self.n} finite numbers')
         return u
 
@@ -519,7 +520,7 @@ class ControlCycle:
     def _output(self, state, u, ran, held, defer=False):
         limit = self.limit()
         saturated = np.abs(u) >= limit * (1.0 - 1e-12)
-        command = np.clip(u, -limit, limit)
+        command = clip(u, -limit, limit)
         self.last_command = command
         out = CycleOutput(command, u, saturated, _EMPTY, _EMPTY, _EMPTY, _EMPTY, held)
         if self._measure:

@@ -25,6 +25,7 @@ from robot_control_py.conversions import (cdr_stamp, cdr_stamp_ns, fill_controll
                                           joint_trajectory, NS_PER_S, stamp_nanoseconds,
                                           task_reference_msg)
 from robot_control_py.laws.base import JointReference, RobotState
+from robot_control_py.numeric import all_finite
 from robot_control_py.spatial import matrix_quaternion
 from robot_interfaces_msgs.msg import JointCommand
 
@@ -166,7 +167,12 @@ class _LayoutReader:
         self._fixed = ()                # (offset, bytes) that must match
 
     def _known_layout(self, data):
-        return len(data) == self._size and all(data.startswith(b, i) for i, b in self._fixed)
+        if len(data) != self._size:
+            return False
+        for i, b in self._fixed:        # a loop: all() over a generator costs 1 us more
+            if not data.startswith(b, i):
+                return False
+        return True
 
     def _message(self, data):
         try:
@@ -231,7 +237,7 @@ class JointStateReader(_LayoutReader):
             if self._tau:
                 tau = np.frombuffer(data, '<f8', n, e)
                 tau = tau.copy() if idx is None else tau[idx]
-            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+            if not (all_finite(q) and all_finite(dq)):
                 raise ValueError('non-finite position or velocity')
             return RobotState(self.stamp(data), q, dq, tau)
         msg = self._message(data)
@@ -279,7 +285,7 @@ class JointTrajectoryReader(_LayoutReader):
             idx, out = self._idx, []
             for label, (off, n) in zip(self.LABELS, self._arrays):
                 v = np.frombuffer(data, '<f8', n, off)
-                if not np.isfinite(v).all():
+                if not all_finite(v):
                     raise ValueError(f'non-finite {label}')
                 out.append(v.copy() if idx is None else v[idx])
             ref = JointReference(*out)

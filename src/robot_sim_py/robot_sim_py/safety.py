@@ -185,9 +185,8 @@ class SafetyMonitor:
         self._neg_effort = -self.effort
         self.damping = robot.damping.copy()
         self.brake = braking_deceleration(robot)
-        self._two_brake = 2.0 * self.brake
+        self._half_over_brake = 0.5 / self.brake
         self.names = robot.joint_names
-        self._jacobian_q, self._jacobian = None, None
         self.limits = limits
 
     @property
@@ -226,13 +225,18 @@ class SafetyMonitor:
             j = int(np.argmax(speed1 - lim.velocity))
             return Violation(VELOCITY, self.names[j], float(speed1[j]),
                              float(lim.velocity[j]), True, t)
-        stop = q1 + dq1 * speed1 / self._two_brake
-        up = (dq1 > 0.0) & (stop > self._stop_upper)
-        down = (dq1 < 0.0) & (stop < self._stop_lower)
-        if np.count_nonzero(up) or np.count_nonzero(down):
-            j = int(np.flatnonzero(up | down)[0])
-            bound = lim.upper[j] if up[j] else lim.lower[j]
-            return Violation(POSITION, self.names[j], float(stop[j]), float(bound), True, t)
+        stop = q1 + dq1 * speed1 * self._half_over_brake
+        # A stopping point out of bounds is needed for a violation (and rare): then the
+        # direction decides (a joint moving back inside is let go).
+        if np.count_nonzero(stop > self._stop_upper) or np.count_nonzero(
+                stop < self._stop_lower):
+            up = (dq1 > 0.0) & (stop > self._stop_upper)
+            down = (dq1 < 0.0) & (stop < self._stop_lower)
+            if np.count_nonzero(up) or np.count_nonzero(down):
+                j = int(np.flatnonzero(up | down)[0])
+                bound = lim.upper[j] if up[j] else lim.lower[j]
+                return Violation(POSITION, self.names[j], float(stop[j]), float(bound), True,
+                                 t)
         v = self.ee_speed(q, dq1)
         if v > lim.max_ee_speed:
             return Violation(EE_SPEED, '', v, lim.max_ee_speed, True, t)
@@ -259,16 +263,11 @@ class SafetyMonitor:
         return None
 
     def ee_speed(self, q, dq):
-        """Linear speed of the EE point, m/s.
-
-        The Jacobian is kept for the last configuration: the next period's command check
-        starts from the state the last state check saw.
-        """
-        if self._jacobian_q is None or not np.array_equal(q, self._jacobian_q):
-            self._jacobian = pin.computeFrameJacobian(self.model, self.data, q, self.ee,
-                                                      pin.LOCAL_WORLD_ALIGNED)[:3]
-            self._jacobian_q = np.array(q, dtype=float)
-        return float(np.linalg.norm(self._jacobian.dot(dq)))
+        """Linear speed of the EE point, m/s (the Jacobian at ``q``: cheaper to compute
+        than to look up)."""
+        v = pin.computeFrameJacobian(self.model, self.data, q, self.ee,
+                                     pin.LOCAL_WORLD_ALIGNED)[:3].dot(dq)
+        return math.sqrt(v.dot(v))
 
     def at_rest(self, dq, fraction=0.05):
         """True when every joint is slower than ``fraction`` of its velocity limit."""

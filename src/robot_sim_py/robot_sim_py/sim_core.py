@@ -72,11 +72,13 @@ from robot_control_py import names
 from robot_control_py.laws.base import RobotState
 from robot_control_py.model import (build_mujoco, CONTACT_DAMPRATIO, Dynamics, load_robot,
                                     surface_plane)
+from robot_control_py.numeric import all_finite, clip
 from robot_control_py.spatial import cross, transform_wrench
 from robot_sim_py.safety import SafetyLimits, SafetyMonitor
 
 #: MuJoCo's own bound on a sane state value (mjMAXVAL).
 MAX_VALUE = 1e10
+MAX_SQUARED = MAX_VALUE * MAX_VALUE
 #: MuJoCo warnings that mean the simulation has gone bad.
 _BAD_WARNINGS = ('mjWARN_BADQPOS', 'mjWARN_BADQVEL', 'mjWARN_BADQACC', 'mjWARN_BADCTRL')
 #: How often (steps) the MuJoCo warning counters are read (reading them is slow).
@@ -286,6 +288,7 @@ class SimCore:
         self._b = self.robot.damping.copy()
         self._limit = self.robot.effort_limit.copy()
         self._neg_limit = -self._limit
+        self._saturation = self._limit * (1.0 - 1e-12)
         self._vlimit = self.robot.velocity_limit.copy()
         self._tool = m.body(names.TOOL_BODY).id
         self._tool_root = m.body_rootid[self._tool]
@@ -539,7 +542,7 @@ class SimCore:
         c = np.asarray(command, dtype=float)
         if c.shape != (self.n,):
             raise ValueError(f'command must have {self.n} entries, got shape {c.shape}')
-        if not np.isfinite(c).all():
+        if not all_finite(c):
             raise ValueError('command has non-finite entries')
         return c
 
@@ -608,7 +611,7 @@ class SimCore:
             servo = (self._b + self.kv) * dq_cmd
         else:
             self._apply_bias_mode('effort')
-            d.ctrl[:] = np.minimum(np.maximum(command, self._neg_limit), limit)
+            d.ctrl[:] = clip(command, self._neg_limit, limit)
         self._peak_normal = self._peak_force = 0.0
         for _ in range(int(substeps)):
             if command is None:
@@ -627,9 +630,10 @@ class SimCore:
             self.steps += 1
             if self._surface_geom >= 0:
                 self._read_contact()
-            s = d.qpos.sum() + d.qvel.sum() + d.qacc.sum()
-            if not (-MAX_VALUE < s < MAX_VALUE):
-                self._diverge('non-finite or huge state (|x| > 1e10)')
+            # NaN fails the comparison; the squares make no cancellation possible.
+            s = d.qpos.dot(d.qpos) + d.qvel.dot(d.qvel) + d.qacc.dot(d.qacc)
+            if not s < MAX_SQUARED:
+                self._diverge('non-finite or huge state (|(q, dq, ddq)| > 1e10)')
             if self.steps % _WARNING_CHECK_EVERY == 0:
                 self._check_warnings()
         self.holding = command is None
@@ -637,8 +641,7 @@ class SimCore:
         if self.stop is None and self.safety is not None:
             self._trip(self.safety.check_state(self._q, self._dq, self.peak_contact_force(),
                                                self._t))
-        f = self._tau
-        self.saturated = np.abs(f) >= limit * (1.0 - 1e-12)
+        self.saturated = np.abs(self._tau) >= self._saturation
         if self._noisy or self._cutoff > 0.0:
             self._sample_sensor(substeps * self.period)
         else:

@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from ..numeric import all_finite, clip
+
 #: Anti-windup strategies, with control_toolbox's names.
 ANTIWINDUP_STRATEGIES = ('none', 'conditional_integration', 'back_calculation')
 
@@ -456,7 +458,7 @@ class Pid:
             raise ValueError(f'error must have shape ({self._n},), got {e.shape}')
         if dt < 0.0:
             raise ValueError(f'dt must be >= 0, got {dt}; call reset() after a clock jump')
-        if not np.isfinite(e).all():
+        if not all_finite(e):
             raise ValueError(f'non-finite error {e}; check the measured state and reference')
 
         u = self.kp * e + self.i_term
@@ -472,14 +474,14 @@ class Pid:
                 d = -self._estimator.update(measured, dt)
             else:
                 raise ValueError("derivative_on='measurement' needs measured_dot or measured")
-            if d.shape != (self._n,) or not np.isfinite(d).all():
+            if d.shape != (self._n,) or not all_finite(d):
                 raise ValueError(f'rate must be finite with shape ({self._n},), got {d}')
             u = u + self.kd * d
             self.derivative = d
         if feedforward is not None:
             u = u + feedforward
         if self._limit_u:
-            u_sat = np.clip(u, self.u_min, self.u_max)
+            u_sat = clip(u, self.u_min, self.u_max)
         else:
             u_sat = u
 
@@ -494,7 +496,7 @@ class Pid:
                 self.i_term = self.i_term + dt * (self.ki * e
                                                   + self.tracking_gain * (u_sat - u))
             if self._limit_i:
-                self.i_term = np.clip(self.i_term, self.i_min, self.i_max)
+                self.i_term = clip(self.i_term, self.i_min, self.i_max)
 
         self.command_unsat = u
         self.command = u_sat
