@@ -400,7 +400,7 @@ class ControllerNode(LoopNode):
         self._state_msg = data
         self.inputs.state_arrived()
         if self.commanding:
-            self.inputs.answer(data)
+            self.inputs.answer(data, t)
         else:
             self.cycle.observe(t)
 

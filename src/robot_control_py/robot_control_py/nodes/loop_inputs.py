@@ -74,11 +74,11 @@ class LoopInputs:
                     node.get_publishers_info_by_topic(node.resolve_topic_name(topic))}
         return bool(writers(names.WRENCH) & writers(names.JOINT_STATES))
 
-    def answer(self, msg):
-        """Run the node's cycle on state ``msg`` now, or once the inputs it waits for have
-        come (``node.sync``, lockstep)."""
+    def answer(self, msg, t=None):
+        """Run the node's cycle on state ``msg`` (stamped ``t`` s; read when None) now, or
+        once the inputs it waits for have come (``node.sync``, lockstep)."""
         node = self.node
-        if not node.sync.hold_back(msg, node.states.stamp(msg)):
+        if not node.sync.hold_back(msg, node.states.stamp(msg) if t is None else t):
             node._control(msg)
 
     def released(self, state):
