@@ -5,8 +5,8 @@ test plays that sim: 1 kHz states, /clock every 20 ms on a state, set-points at 
 checks: the generator drops its /joint_states subscription; it publishes every set-point of
 the 2 ms grid exactly once, up to two clock periods and one set-point period ahead, each the
 trajectory sampled at its stamp; a goal starts after what is already published; a new active
-controller gets the window again; a pose goal subscribes to the states again and the states
-take over without publishing a stamp twice.
+controller gets the window again; a pose goal stays on the clock; a joint goal after it is
+refused until the states, subscribed again, take over without publishing a stamp twice.
 """
 
 import numpy as np
@@ -102,22 +102,50 @@ def test_the_clock_paces_the_same_grid_and_the_states_take_over_without_repeats(
     assert _stamps(rig.joint[count:]) == window
     assert _stamps(rig.task[task_count:]) == window
     del rig.joint[count:], rig.task[task_count:]
-    # A pose goal needs the measured state later on: the generator subscribes again, and the
-    # first state hands the pacing back; the states publish no stamp twice.
+    # A pose goal from the set-point needs no measured state: it stays on the clock, its
+    # set-points on the same grid from the next stamp on.
     p = rig.task[-1].pose.position
     o = rig.task[-1].pose.orientation
     assert rig.pose_goal([p.x, p.y, p.z - 0.01], [o.x, o.y, o.z, o.w], 1.5).accepted
     pose_t0 = new_end + STEP
+    _clock(rig, S0 + 4 * CLOCK_EVERY)
+    assert rig.gen.clock_paced and rig.states.get_subscription_count() == 0
+    pose_end = S0 + 4 * CLOCK_EVERY + LEAD
+    assert _stamps(rig.task) == _grid(S0, pose_end)
+    traj, origin = rig.gen._planners['task'].trajectory, rig.gen._origin_ns
+    assert traj.t0 == pytest.approx((pose_t0 - origin) * 1e-9, abs=1e-12)
+    pose_msgs = rig.task_since(pose_t0 * 1e-9)
+    assert _stamps(pose_msgs) == _grid(pose_t0, pose_end)
+    for m in pose_msgs:                 # the pose trajectory sampled at each stamp
+        ref = traj.reference((_ns(m.header.stamp) - origin) * 1e-9)
+        got = m.pose.position
+        np.testing.assert_allclose([got.x, got.y, got.z], ref.position, atol=1e-12)
+    # A joint goal after it would start from the measured state, which the clock pacing no
+    # longer takes: it is refused ("send the goal again"), the generator subscribes and the
+    # first state hands the pacing back; the states publish no stamp twice, and a /clock
+    # does not take the pacing over again until a goal is committed.
+    refused = rig.joint_goal(_trajectory([(0.5, HOME)]))
+    assert not refused.accepted and 'send the goal again' in refused.message
     assert spin_until(executor, lambda: rig.states.get_subscription_count() > 0)
     seen = len(rig.task)
-    for k, ns in enumerate(range(S0 + 3 * CLOCK_EVERY + MS, pose_t0 + 4 * MS + 1, MS)):
+    for k, ns in enumerate(range(S0 + 4 * CLOCK_EVERY + MS, pose_end + 4 * MS + 1, MS)):
         _send_stamped(rig, ns, HOME - 1e-6 * k, False)
     assert not rig.gen.clock_paced
-    # Nothing until the state of the last stamp the clock published (102 ms), then one
-    # set-point ahead at each due state, the pose goal's from its start on.
-    assert _stamps(rig.task[seen:]) == [pose_t0 + k * STEP for k in range(4)]
+    # Nothing until the state of the last stamp the clock published, then one set-point
+    # ahead at each due state.
+    assert _stamps(rig.task[seen:]) == [pose_end + STEP + k * STEP for k in range(3)]
+    _clock(rig, pose_end + 4 * MS)
+    assert not rig.gen.clock_paced
     stamps = _stamps(rig.task)
     assert len(stamps) == len(set(stamps)) and stamps == sorted(stamps)
+    # Sent again, it starts from the latest measured state (not the one of the clock's
+    # start, 1e-4 rad away).
+    assert rig.joint_goal(_trajectory([(0.5, HOME + 0.1)])).accepted
+    start = rig.gen.measured[0].copy()
+    _send_stamped(rig, pose_end + 5 * MS, start, False)
+    _send_stamped(rig, pose_end + 6 * MS, start, False)
+    first = rig.joint_since((pose_end + 4 * MS) * 1e-9)[0]
+    np.testing.assert_allclose(first[1], start, atol=2e-6)
 
 
 def test_a_clock_off_the_sims_period_ends_the_clock_pacing(executor):

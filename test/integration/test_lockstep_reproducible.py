@@ -83,15 +83,21 @@ def clock_paced(run_dir):
         return 'pacing the set-points on /clock' in f.read()
 
 
-def test_set_points_paced_by_the_clock_or_by_the_states_give_the_same_run(tmp_path):
-    """The generator paces joint_step by /clock (every 50 periods, the launcher's
-    clock_divider); with /clock every period (no pacing by the clock: under 4 set-point
-    periods apart) the states pace it. The same set-points reach the controller at the same
-    states either way: the same states to the bit, the same table."""
-    a = run(tmp_path / 'a', 'joint_step', 1.5)
-    b = run(tmp_path / 'b', 'joint_step', 1.5, ['-p', 'sim:clock_divider:=1'])
+@pytest.mark.parametrize('scenario, duration', [('joint_step', 1.5), ('chalkboard', 4.5)])
+def test_set_points_paced_by_the_clock_or_by_the_states_give_the_same_run(tmp_path, scenario,
+                                                                         duration):
+    """The generator paces a joint or a task trajectory by /clock (every 50 periods, the
+    launcher's clock_divider); with /clock every period (no pacing by the clock: under 4
+    set-point periods apart) the states pace it. The same set-points reach the controller at
+    the same states either way: the same states and wrenches to the bit, the same table."""
+    a = run(tmp_path / 'a', scenario, duration)
+    b = run(tmp_path / 'b', scenario, duration, ['-p', 'sim:clock_divider:=1'])
     assert clock_paced(tmp_path / 'a') and not clock_paced(tmp_path / 'b')
     assert a['controllers'] == b['controllers']
-    ra, rb = recorded(tmp_path / 'a', 1.5), recorded(tmp_path / 'b', 1.5)
-    assert len(ra['/joint_states']) == 1501
+    ra, rb = recorded(tmp_path / 'a', duration), recorded(tmp_path / 'b', duration)
+    assert len(ra['/joint_states']) == round(duration * 1000) + 1
     assert rb['/joint_states'] == ra['/joint_states']
+    assert rb['/ft_sensor/wrench'] == ra['/ft_sensor/wrench']
+    if scenario == 'chalkboard':
+        fz = np.array([w[2] for w in ra['/ft_sensor/wrench'].values()])
+        assert np.abs(fz).max() > 5.0               # it touched the table

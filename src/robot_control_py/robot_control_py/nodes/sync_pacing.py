@@ -6,8 +6,8 @@ come on a regular grid.
 
 On the clock: a lockstep sim publishes /clock every ``clock_divider`` periods, stamped with
 the stamp of a state. Once the set-point grid and the /clock period are known and nothing
-needs the measured state (``_clock_allowed``: a joint trajectory started from the set-point,
-no FollowJointTrajectory client, no sim reset under way), the generator drops its
+needs the measured state (``_clock_allowed``: a joint or task trajectory started from the
+set-point, no FollowJointTrajectory client, no sim reset under way), the generator drops its
 /joint_states subscription. At each /clock it then publishes the set-points of the same grid
 up to two /clock periods and one set-point period ahead (at most ``LEAD_MAX``); the
 controllers keep them until the state of their stamp (``cycle.AHEAD_SPAN``). The sim's states
@@ -15,11 +15,13 @@ have one reader less, and the generator wakes at the /clock rate instead of the 
 Both ways publish the same stamps from the same trajectory, so the stream is the same; a goal
 committed meanwhile starts after the set-points already published.
 
-When the measured state is needed again the generator subscribes, and the first state hands
-the pacing back to the states. A switch of the active controller (the ``activation`` count
-of /sim/status) publishes the window ahead again for the new controller, which subscribes
-only then. With no /clock for ``CLOCK_WATCH`` s of wall time (a lost message), or a clock
-that goes back (a sim reset), the states take over.
+When the measured state is needed again (a goal with ``start_from`` measured, a joint goal
+after a task trajectory, a FollowJointTrajectory client: each is refused with "send the goal
+again", and the clock paces no more until a goal is committed) the generator subscribes, and
+the first state hands the pacing back to the states. A switch of the active controller (the
+``activation`` count of /sim/status) publishes the window ahead again for the new
+controller, which subscribes only then. With no /clock for ``CLOCK_WATCH`` s of wall time
+(a lost message), or a clock that goes back (a sim reset), the states take over.
 """
 
 import time
@@ -33,6 +35,7 @@ from sensor_msgs.msg import JointState
 from robot_control_py import names
 from robot_control_py.conversions import set_stamp, stamp_nanoseconds
 from robot_control_py.cycle import AHEAD_SPAN
+from robot_control_py.trajectory.validation import TrajectoryError
 
 #: sync_to_states: a state this much short of ``1 / rate`` after the last published
 #: set-point still counts as a full period (rounding of ``1e9 / rate``), ns.
@@ -71,6 +74,7 @@ class SyncPacing:
         self._again_at = None           # /clock stamp of the last window published again
         self._pace_gap = None           # clock pacing: the /clock period, ns
         self._reset_blackout_ns = 0     # no goal starts before: a sim reset + AHEAD_SPAN
+        self._want_state = False        # a goal was refused for the state: until a commit
         self._subscribe_states()
         if self._sync:
             self.create_subscription(Clock, names.CLOCK, self._on_clock, 10)
@@ -134,11 +138,28 @@ class SyncPacing:
 
     def _clock_allowed(self):
         """Can the set-points go without the measured state (and on the states' grid)?"""
-        return (self._active == 'joint' and self._p['start_from'] == 'setpoint'
-                and self._reset_ns is None and self._pending is None
+        return (self._active is not None and self._p['start_from'] == 'setpoint'
+                and self._reset_ns is None and self._pending is None and not self._want_state
                 and self._measured is not None and not self.follow.active
                 and self._schedule.grid_for(1e9 / self._p['rate']) is not None
                 and self.count_subscribers(_ACTION_FEEDBACK) == 0)
+
+    def _need_no_state(self, kind):
+        """Raise TrajectoryError (and subscribe) if a ``kind`` goal would start from the
+        measured state while the clock paces: the latest one is old."""
+        if not self.clock_paced:
+            return
+        if self._p['start_from'] == 'measured':
+            why = 'start_from is measured'
+        elif kind == 'joint' and self._active == 'task':
+            why = 'a joint goal after a task trajectory starts from the measured state'
+        else:
+            return
+        self._want_state = True
+        self._subscribe_states()
+        raise TrajectoryError(f'{why} and the set-points are paced by {names.CLOCK}: '
+                              f'{names.JOINT_STATES} is being subscribed again; send the goal '
+                              'again')
 
     def _clock_fits(self, ns):
         """Does /clock stamped ``ns`` pace: on the latest state, often enough?"""

@@ -344,11 +344,7 @@ class TrajectoryGenerator(GoalEntryPoints, SyncPacing, LoopNode):
             raise TrajectoryError(f'no valid {names.JOINT_STATES} message yet: the start state '
                                   'is unknown')
         if self._sync:
-            if self.clock_paced and self._p['start_from'] == 'measured':
-                self._subscribe_states()
-                raise TrajectoryError(
-                    f'start_from is measured and the set-points are paced by {names.CLOCK}: '
-                    f'{names.JOINT_STATES} is being subscribed again; send the goal again')
+            self._need_no_state(kind)
             t = self._pacing_time()[0]  # after the set-points published ahead
         planner = self._planners[kind]
         scratch = Planner(kind, robot=None, joint_limits=planner.joint_limits,
@@ -376,7 +372,7 @@ class TrajectoryGenerator(GoalEntryPoints, SyncPacing, LoopNode):
         self.follow.on_commit(what)
         self.stream.goal(traj.t0 + traj.duration)
         self._planners[kind].trajectory = traj
-        self._active = kind
+        self._active, self._want_state = kind, False
         if self.clock_paced and not self._clock_allowed():
             self._subscribe_states()    # its first state takes the pacing over
         self._goal = what
