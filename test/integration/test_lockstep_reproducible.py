@@ -84,8 +84,8 @@ def clock_paced(run_dir):
 
 
 @pytest.mark.parametrize('scenario, duration', [('joint_step', 1.5), ('chalkboard', 4.5)])
-def test_set_points_paced_by_the_clock_or_by_the_states_give_the_same_run(tmp_path, scenario,
-                                                                         duration):
+def test_set_points_paced_by_the_clock_or_by_the_states_give_the_same_run(
+        tmp_path, scenario, duration):
     """The generator paces a joint or a task trajectory by /clock (every 50 periods, the
     launcher's clock_divider); with /clock every period (no pacing by the clock: under 4
     set-point periods apart) the states pace it. The same set-points reach the controller at
