@@ -218,4 +218,7 @@ def test_the_readme_tour_works_as_written(tmp_path, ros_context):
         if shell is not None:
             shell.close()
         codes = children.stop(timeout=30.0)      # 7 Python processes on 2 loaded cores
-    assert all(code == 0 for code in codes.values()), codes
+    bad = {name: code for name, code in codes.items() if code != 0}
+    assert not bad, f'exit codes {bad}; their logs in {tmp_path}:\n' + '\n'.join(
+        open(os.path.join(tmp_path, f'{name}.log'), errors='replace').read()[-1500:]
+        for name in bad)
