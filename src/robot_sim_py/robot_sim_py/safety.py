@@ -226,12 +226,11 @@ class SafetyMonitor:
             return Violation(VELOCITY, self.names[j], float(speed1[j]),
                              float(lim.velocity[j]), True, t)
         stop = q1 + dq1 * speed1 * self._half_over_brake
+        over, under = stop > self._stop_upper, stop < self._stop_lower
         # A stopping point out of bounds is needed for a violation (and rare): then the
         # direction decides (a joint moving back inside is let go).
-        if np.count_nonzero(stop > self._stop_upper) or np.count_nonzero(
-                stop < self._stop_lower):
-            up = (dq1 > 0.0) & (stop > self._stop_upper)
-            down = (dq1 < 0.0) & (stop < self._stop_lower)
+        if np.count_nonzero(over) or np.count_nonzero(under):
+            up, down = over & (dq1 > 0.0), under & (dq1 < 0.0)
             if np.count_nonzero(up) or np.count_nonzero(down):
                 j = int(np.flatnonzero(up | down)[0])
                 bound = lim.upper[j] if up[j] else lim.lower[j]
