@@ -144,22 +144,17 @@ class SyncPacing:
                 and self._schedule.grid_for(1e9 / self._p['rate']) is not None
                 and self.count_subscribers(_ACTION_FEEDBACK) == 0)
 
-    def _need_no_state(self, kind):
-        """Raise TrajectoryError (and subscribe) if a ``kind`` goal would start from the
-        measured state while the clock paces: the latest one is old."""
+    def _measured_start(self):
+        """The measured ``(q, dq)`` a goal starts from. Under clock pacing the latest is
+        old: subscribe, and raise TrajectoryError (the goal is to be sent again)."""
         if not self.clock_paced:
-            return
-        if self._p['start_from'] == 'measured':
-            why = 'start_from is measured'
-        elif kind == 'joint' and self._active == 'task':
-            why = 'a joint goal after a task trajectory starts from the measured state'
-        else:
-            return
+            return self._measured
         self._want_state = True
         self._subscribe_states()
-        raise TrajectoryError(f'{why} and the set-points are paced by {names.CLOCK}: '
-                              f'{names.JOINT_STATES} is being subscribed again; send the goal '
-                              'again')
+        raise TrajectoryError(f'the goal starts from the measured state (start_from measured, '
+                              f'or a joint goal after a task trajectory) and the set-points are '
+                              f'paced by {names.CLOCK}: {names.JOINT_STATES} is being '
+                              'subscribed again; send the goal again')
 
     def _clock_fits(self, ns):
         """Does /clock stamped ``ns`` pace: on the latest state, often enough?"""

@@ -322,10 +322,10 @@ class TrajectoryGenerator(GoalEntryPoints, SyncPacing, LoopNode):
         if kind == 'joint':
             if setpoint and self._active == 'joint':
                 return current
-            return RobotState(t, *self._measured)
+            return RobotState(t, *self._measured_start())
         if setpoint:
             return current if self._active == 'task' else self._fk(current)
-        q, dq = self._measured
+        q, dq = self._measured_start()
         ref = self._fk(JointReference(q, dq, np.zeros(self.n)))
         if self._active == 'task':      # keep the desired wrench and the axis selection
             ref.wrench, ref.motion_axes = current.wrench, current.motion_axes
@@ -344,7 +344,6 @@ class TrajectoryGenerator(GoalEntryPoints, SyncPacing, LoopNode):
             raise TrajectoryError(f'no valid {names.JOINT_STATES} message yet: the start state '
                                   'is unknown')
         if self._sync:
-            self._need_no_state(kind)
             t = self._pacing_time()[0]  # after the set-points published ahead
         planner = self._planners[kind]
         scratch = Planner(kind, robot=None, joint_limits=planner.joint_limits,
